@@ -1,0 +1,321 @@
+"""The :class:`Plant` base class: a MuJoCo model sampled with a zero-order hold.
+
+A plant owns its MJCF model, sample time and physics substeps, the named state,
+input, output and disturbance vectors, input limits (reported, never silently
+clipped: the applied input and a saturation flag are returned by :meth:`Plant.step`),
+physical parameter overrides applied through :class:`mujoco.MjSpec`, seeded
+measurement noise, and, where a study has one, its nominal model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, ClassVar
+
+import mujoco
+import numpy as np
+
+import mjcf
+from plants.errors import PlantError, check_finite
+from plants.nominal import ControlAffineModel
+
+
+@dataclasses.dataclass(frozen=True)
+class Signal:
+    """Names and units of one plant vector (state, input, output or disturbance)."""
+
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.names) != len(self.units):
+            raise ValueError("names and units differ in length")
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+class Plant:
+    """A MuJoCo plant sampled at ``dt`` with ``substeps`` physics steps per sample.
+
+    Subclasses declare the class attributes below, a frozen ``Params`` dataclass of
+    physical parameters, and implement :meth:`state`, :meth:`_write_state` and
+    :meth:`output`; they may override :meth:`_edit_spec` (parameter overrides),
+    :meth:`_advance` (non-MuJoCo dynamics) and :meth:`_disturbance_qfrc`.
+
+    Parameters
+    ----------
+    dt : float, optional
+        Sample time in seconds (zero-order hold on the input).
+    substeps : int, optional
+        Physics steps per sample; the MuJoCo timestep is ``dt / substeps``.
+    noise_std : float or array_like, optional
+        Standard deviation of additive Gaussian measurement noise per output.
+    seed : int, optional
+        Seed of the measurement-noise generator.
+    mjcf_path : str or Path, optional
+        Use this MJCF file instead of the shipped one (it must name the same elements).
+    **params
+        Overrides of fields of ``Params`` (e.g. ``load_mass=12.0``).
+    """
+
+    name: ClassVar[str]
+    xml_file: ClassVar[str]
+    state_signal: ClassVar[Signal]
+    input_signal: ClassVar[Signal]
+    output_signal: ClassVar[Signal]
+    disturbance_signal: ClassVar[Signal]
+    #: joints receiving the disturbance vector as generalised forces (default mapping)
+    disturbance_joints: ClassVar[tuple[str, ...]] = ()
+    default_dt: ClassVar[float]
+    default_substeps: ClassVar[int]
+    camera: ClassVar[str] = "main"
+    #: True when the plant integrates states outside MuJoCo (then ``mujoco.rollout``
+    #: batches cannot simulate it)
+    python_dynamics: ClassVar[bool] = False
+    Params: ClassVar[type]
+
+    def __init__(
+        self,
+        dt: float | None = None,
+        substeps: int | None = None,
+        noise_std: float | Sequence[float] = 0.0,
+        seed: int | None = None,
+        mjcf_path: str | Path | None = None,
+        **params: float,
+    ) -> None:
+        self.dt = float(self.default_dt if dt is None else dt)
+        self.substeps = int(self.default_substeps if substeps is None else substeps)
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise PlantError(f"{self.name}: dt must be a positive number of seconds, got {dt!r}")
+        if self.substeps < 1:
+            raise PlantError(f"{self.name}: substeps must be >= 1, got {substeps!r}")
+        self.params = self._make_params(params)
+        self.mjcf_path = Path(mjcf_path) if mjcf_path is not None else mjcf.path(self.xml_file)
+        self.spec = self._load_spec(self.mjcf_path)
+        self._edit_spec(self.spec)
+        try:
+            self.model = self.spec.compile()
+        except Exception as exc:  # MuJoCo raises ValueError with its compiler message
+            raise PlantError(f"{self.name}: cannot compile {self.mjcf_path}: {exc}") from exc
+        self.model.opt.timestep = self.dt / self.substeps
+        self.data = mujoco.MjData(self.model)
+        self.noise_std = np.broadcast_to(
+            np.asarray(noise_std, dtype=float), (len(self.output_signal),)
+        ).copy()
+        if np.any(self.noise_std < 0) or not np.all(np.isfinite(self.noise_std)):
+            raise PlantError(f"{self.name}: noise_std must be finite and >= 0")
+        self.seed = seed
+        self._rng = np.random.default_rng(seed)
+        self._actuator_ids = self._ids(mujoco.mjtObj.mjOBJ_ACTUATOR, self.actuator_names())
+        self._disturbance_dofs = np.array(
+            [
+                self.model.jnt_dofadr[i]
+                for i in self._ids(mujoco.mjtObj.mjOBJ_JOINT, self.disturbance_joints)
+            ],
+            dtype=int,
+        )
+        self._qfrc = np.zeros(self.model.nv)
+        self.reset()
+
+    # ----------------------------------------------------------------- construction
+    @classmethod
+    def _make_params(cls, overrides: dict[str, float]) -> Any:
+        fields = {f.name for f in dataclasses.fields(cls.Params)}
+        unknown = sorted(set(overrides) - fields)
+        if unknown:
+            raise PlantError(
+                f"{cls.name}: unknown parameter(s) {', '.join(unknown)}; "
+                f"known: {', '.join(sorted(fields))}"
+            )
+        for key, value in overrides.items():
+            if not np.all(np.isfinite(np.asarray(value, dtype=float))):
+                raise PlantError(f"{cls.name}: parameter {key} must be finite, got {value!r}")
+        params = cls.Params(**overrides)
+        cls._validate_params(params)
+        return params
+
+    @classmethod
+    def _validate_params(cls, params: Any) -> None:
+        """Refuse physically meaningless parameters (default: masses must be > 0)."""
+        for f in dataclasses.fields(params):
+            if ("mass" in f.name or "inertia" in f.name) and getattr(params, f.name) <= 0:
+                raise PlantError(f"{cls.name}: {f.name} must be > 0")
+
+    def _load_spec(self, path: Path) -> mujoco.MjSpec:
+        if not path.is_file():
+            raise PlantError(f"{self.name}: MJCF file {path} does not exist")
+        try:
+            return mujoco.MjSpec.from_file(str(path))
+        except Exception as exc:
+            raise PlantError(f"{self.name}: malformed MJCF {path}: {exc}") from exc
+
+    def _ids(self, kind: mujoco.mjtObj, names: Sequence[str]) -> list[int]:
+        ids = []
+        for n in names:
+            i = mujoco.mj_name2id(self.model, kind, n)
+            if i < 0:
+                kind_name = kind.name[6:].lower()
+                raise PlantError(f"{self.name}: MJCF {self.mjcf_path.name} has no {kind_name} {n!r}")
+            ids.append(i)
+        return ids
+
+    def _edit_spec(self, spec: mujoco.MjSpec) -> None:
+        """Apply ``self.params`` to the spec before compiling (override in subclasses)."""
+
+    def actuator_names(self) -> tuple[str, ...]:
+        """Names of the MJCF actuators driven by the input vector, in input order."""
+        return self.input_signal.names
+
+    # ------------------------------------------------------------------- interface
+    @property
+    def nx(self) -> int:
+        return len(self.state_signal)
+
+    @property
+    def nu(self) -> int:
+        return len(self.input_signal)
+
+    @property
+    def ny(self) -> int:
+        return len(self.output_signal)
+
+    @property
+    def nw(self) -> int:
+        return len(self.disturbance_signal)
+
+    @property
+    def time(self) -> float:
+        """Simulated time in seconds since the last reset."""
+        return float(self.data.time)
+
+    @property
+    def u_min(self) -> np.ndarray:
+        """Lower input limits (from the actuators' ``ctrlrange``)."""
+        return self.model.actuator_ctrlrange[self._actuator_ids, 0].copy()
+
+    @property
+    def u_max(self) -> np.ndarray:
+        """Upper input limits (from the actuators' ``ctrlrange``)."""
+        return self.model.actuator_ctrlrange[self._actuator_ids, 1].copy()
+
+    @property
+    def nominal(self) -> ControlAffineModel | None:
+        """The study's nominal model ``x' = f(x) + g(x) u``, or ``None``."""
+        return None
+
+    def default_state(self) -> np.ndarray:
+        """The state :meth:`reset` starts from when given none."""
+        return np.zeros(self.nx)
+
+    def reset(self, x0: Sequence[float] | None = None) -> np.ndarray:
+        """Reset time, physics and noise generator; return the first measurement."""
+        mujoco.mj_resetData(self.model, self.data)
+        self._rng = np.random.default_rng(self.seed)
+        self.set_state(self.default_state() if x0 is None else x0)
+        return self.measure()
+
+    def set_state(self, x: Sequence[float]) -> None:
+        """Set the declared state vector (validated) and recompute derived quantities."""
+        x = self._check_vector(x, self.nx, "state")
+        self._write_state(x)
+        mujoco.mj_forward(self.model, self.data)
+
+    def state(self) -> np.ndarray:
+        """The declared state vector (see ``state_signal``)."""
+        raise NotImplementedError
+
+    def _write_state(self, x: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def output(self) -> np.ndarray:
+        """Noise-free output vector."""
+        raise NotImplementedError
+
+    def measure(self) -> np.ndarray:
+        """Output vector plus the seeded measurement noise."""
+        y = self.output()
+        if np.any(self.noise_std > 0):
+            y = y + self.noise_std * self._rng.standard_normal(self.ny)
+        return y
+
+    def saturate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the input the plant can apply and a per-input saturation flag."""
+        applied = np.clip(u, self.u_min, self.u_max)
+        return applied, applied != u
+
+    def step(
+        self, u: Sequence[float], w: Sequence[float] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Hold ``u`` (and disturbance ``w``) for one sample; advance the physics.
+
+        Returns
+        -------
+        y : ndarray, shape (ny,)
+            Measurement at the end of the sample.
+        u_applied : ndarray, shape (nu,)
+            The input actually applied (``u`` saturated to the plant's limits).
+        saturated : ndarray of bool, shape (nu,)
+            Which inputs were saturated.
+
+        Raises
+        ------
+        PlantError
+            If ``u`` or ``w`` has the wrong shape or is not finite; the plant is untouched.
+        """
+        u = self._check_vector(u, self.nu, "input")
+        w = np.zeros(self.nw) if w is None else self._check_vector(w, self.nw, "disturbance")
+        applied, saturated = self.saturate(u)
+        self._apply_input(applied)
+        self._w = w
+        self._advance(self.substeps)
+        x = self.state()
+        if not np.all(np.isfinite(x)):
+            raise PlantError(f"{self.name}: simulation diverged at t={self.time:.4f} s")
+        return self.measure(), applied, saturated
+
+    def _apply_input(self, u: np.ndarray) -> None:
+        """Write the (saturated) input to the model (default: actuator ``ctrl``)."""
+        self.data.ctrl[self._actuator_ids] = u
+
+    def _advance(self, nstep: int) -> None:
+        """Advance the physics ``nstep`` substeps with the current ctrl and disturbance."""
+        self.data.qfrc_applied[:] = self._disturbance_qfrc(self._w)
+        mujoco.mj_step(self.model, self.data, nstep=nstep)
+
+    def _disturbance_qfrc(self, w: np.ndarray) -> np.ndarray:
+        """Map the disturbance vector to generalised forces (default: onto joints)."""
+        self._qfrc[:] = 0.0
+        self._qfrc[self._disturbance_dofs] = w
+        return self._qfrc
+
+    def _check_vector(self, v: Sequence[float], n: int, what: str) -> np.ndarray:
+        try:
+            arr = np.array(v, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise PlantError(f"{self.name}: {what} must be numeric: {exc}") from exc
+        if arr.shape != (n,):
+            raise PlantError(f"{self.name}: {what} must have shape ({n},), got {np.shape(v)}")
+        check_finite(arr, f"{self.name}: {what}")
+        return arr
+
+    # ------------------------------------------------------------------- metadata
+    def describe(self) -> dict[str, Any]:
+        """Plant name, sample time, parameters and signal names (JSON-serialisable)."""
+        return {
+            "plant": self.name,
+            "dt": self.dt,
+            "substeps": self.substeps,
+            "params": dataclasses.asdict(self.params),
+            "noise_std": self.noise_std.tolist(),
+            "seed": self.seed,
+            "mjcf": self.mjcf_path.name,
+            "states": list(self.state_signal.names),
+            "inputs": list(self.input_signal.names),
+            "outputs": list(self.output_signal.names),
+            "disturbances": list(self.disturbance_signal.names),
+            "u_min": self.u_min.tolist(),
+            "u_max": self.u_max.tolist(),
+        }

@@ -1,0 +1,153 @@
+"""Inverted pendulum on a cart (SPEC §2 Example 1)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from plants.base import Plant, Signal
+from plants.errors import PlantError
+from plants.nominal import ControlAffineModel
+
+
+@dataclasses.dataclass(frozen=True)
+class CartPoleParams:
+    """Physical parameters (SI). The pole is a uniform rod of length ``2 * half_length``."""
+
+    cart_mass: float = 8.0
+    pole_mass: float = 2.0
+    half_length: float = 0.5
+    cart_damping: float = 0.0
+    pole_damping: float = 0.0
+    force_limit: float = 1000.0
+    gravity: float = 9.8
+
+
+class CartPole(Plant):
+    """Cart-pole: state ``[x, theta, x', theta']``, input the cart force (N).
+
+    ``theta`` is the pole angle from upright, positive towards +x. The outputs are the
+    full state (encoders on cart and hinge, velocities from their derivatives).
+    """
+
+    name = "cartpole"
+    xml_file = "cartpole.xml"
+    Params = CartPoleParams
+    state_signal = Signal(
+        ("cart_position", "pole_angle", "cart_velocity", "pole_rate"), ("m", "rad", "m/s", "rad/s")
+    )
+    input_signal = Signal(("force",), ("N",))
+    output_signal = state_signal
+    disturbance_signal = Signal(("cart_force", "pole_torque"), ("N", "N m"))
+    disturbance_joints = ("slider", "hinge")
+    default_dt = 0.01
+    default_substeps = 5
+
+    def _edit_spec(self, spec: mujoco.MjSpec) -> None:
+        p = self.params
+        spec.option.gravity = [0.0, 0.0, -p.gravity]
+        spec.body("cart").mass = p.cart_mass
+        pole = spec.body("pole")
+        pole.mass = p.pole_mass
+        length = 2.0 * p.half_length
+        i_rod = p.pole_mass * length**2 / 12.0
+        pole.inertia = [i_rod, i_rod, 1e-6]
+        pole.ipos = [0.0, 0.0, p.half_length]
+        spec.geom("pole").fromto = [0, 0, 0, 0, 0, length]
+        spec.site("tip").pos = [0, 0, length]
+        spec.joint("slider").damping = [p.cart_damping, 0.0, 0.0]
+        spec.joint("hinge").damping = [p.pole_damping, 0.0, 0.0]
+        spec.actuator("force").ctrlrange = [-p.force_limit, p.force_limit]
+
+    # named accessors
+    def cart_position(self) -> float:
+        return float(self.data.qpos[0])
+
+    def pole_angle(self) -> float:
+        return float(self.data.qpos[1])
+
+    def state(self) -> np.ndarray:
+        return np.concatenate([self.data.qpos, self.data.qvel])
+
+    def _write_state(self, x: np.ndarray) -> None:
+        self.data.qpos[:] = x[:2]
+        self.data.qvel[:] = x[2:]
+
+    def output(self) -> np.ndarray:
+        return self.state()
+
+    def energy(self) -> float:
+        """Kinetic plus potential energy (J), from MuJoCo's energy computation."""
+        mujoco.mj_energyPos(self.model, self.data)
+        mujoco.mj_energyVel(self.model, self.data)
+        return float(self.data.energy.sum())
+
+    @classmethod
+    def _validate_params(cls, params: CartPoleParams) -> None:
+        super()._validate_params(params)
+        if params.half_length <= 0 or params.force_limit <= 0:
+            raise PlantError(f"{cls.name}: half_length and force_limit must be > 0")
+
+    # --------------------------------------------------------------- nominal models
+    @property
+    def nominal(self) -> ControlAffineModel:
+        """The study's printed model on ``[theta, theta']`` (coefficient 0.2, SPEC §2)."""
+        return pendulum_model(self.params, printed=True)
+
+    @property
+    def physical_model(self) -> ControlAffineModel:
+        """Exact rigid-body model on the full state ``[x, theta, x', theta']``."""
+        p = self.params
+        m, big_m, l, g = p.pole_mass, p.cart_mass, p.half_length, p.gravity
+        inertia = m * (2 * l) ** 2 / 12.0 + m * l**2
+        bc, bp = p.cart_damping, p.pole_damping
+
+        def solve(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            c, s = np.cos(x[1]), np.sin(x[1])
+            mass = np.array([[big_m + m, m * l * c], [m * l * c, inertia]])
+            rhs = np.array([m * l * s * x[3] ** 2 - bc * x[2], m * g * l * s - bp * x[3]])
+            minv = np.linalg.inv(mass)
+            return minv @ rhs, minv[:, 0]
+
+        def f(x: np.ndarray) -> np.ndarray:
+            acc, _ = solve(x)
+            return np.array([x[2], x[3], acc[0], acc[1]])
+
+        def gfun(x: np.ndarray) -> np.ndarray:
+            _, col = solve(x)
+            return np.array([[0.0], [0.0], [col[0]], [col[1]]])
+
+        return ControlAffineModel(
+            f, gfun, self.state_signal.names, ("force",),
+            description="exact cart-pole rigid-body dynamics from the MJCF parameters",
+        )
+
+
+def pendulum_model(params: CartPoleParams, printed: bool = True) -> ControlAffineModel:
+    """Reduced pendulum model on ``[theta, theta']`` (SPEC §2 Example 1).
+
+    ``x2' = ((g/l) sin x1 - c x2^2 sin 2x1 - (a/l) cos x1 u) / (4/3 - m a cos^2 x1)`` with
+    ``a = 1/(m + M)``. The study prints ``c = m a`` (0.2); the rigid-body derivation
+    gives ``c = m a / 2`` (0.1, ``printed=False``).
+    """
+    m, big_m, l, g = params.pole_mass, params.cart_mass, params.half_length, params.gravity
+    a = 1.0 / (m + big_m)
+    c = m * a if printed else m * a / 2.0
+
+    def den(x: np.ndarray) -> float:
+        return 4.0 / 3.0 - m * a * np.cos(x[0]) ** 2
+
+    def f(x: np.ndarray) -> np.ndarray:
+        return np.array([x[1], ((g / l) * np.sin(x[0]) - c * x[1] ** 2 * np.sin(2 * x[0])) / den(x)])
+
+    def gfun(x: np.ndarray) -> np.ndarray:
+        return np.array([[0.0], [-(a / l) * np.cos(x[0]) / den(x)]])
+
+    return ControlAffineModel(
+        f, gfun, ("pole_angle", "pole_rate"), ("force",),
+        from_plant_state=lambda x: np.asarray(x)[[1, 3]],
+        description="printed model of SPEC §2 Ex. 1 (c = 0.2)" if printed
+        else "reduced rigid-body model (c = 0.1)",
+    )
