@@ -4,7 +4,7 @@
 <mujoco model="cartpole">
   <include file="common.xml"/>
   <compiler angle="radian" inertiafromgeom="false"/>
-  <option timestep="0.002" integrator="RK4" gravity="0 0 -9.8"/>
+  <option timestep="0.002" gravity="0 0 -9.8"/>
   <default>
     <geom contype="0" conaffinity="0"/>
   </default>

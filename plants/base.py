@@ -107,6 +107,7 @@ class Plant:
         ).copy()
         if np.any(self.noise_std < 0) or not np.all(np.isfinite(self.noise_std)):
             raise PlantError(f"{self.name}: noise_std must be finite and >= 0")
+        self._noisy = bool(np.any(self.noise_std > 0))
         self.seed = seed
         self._rng = np.random.default_rng(seed)
         self._actuator_ids = self._ids(mujoco.mjtObj.mjOBJ_ACTUATOR, self.actuator_names())
@@ -118,6 +119,8 @@ class Plant:
             dtype=int,
         )
         self._qfrc = np.zeros(self.model.nv)
+        self._w = np.zeros(self.nw)
+        self._limits = self._input_limits()
         self.reset()
 
     # ----------------------------------------------------------------- construction
@@ -191,15 +194,20 @@ class Plant:
         """Simulated time in seconds since the last reset."""
         return float(self.data.time)
 
+    def _input_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(u_min, u_max)``; default: the driven actuators' ``ctrlrange``."""
+        ranges = self.model.actuator_ctrlrange[self._actuator_ids]
+        return ranges[:, 0].copy(), ranges[:, 1].copy()
+
     @property
     def u_min(self) -> np.ndarray:
-        """Lower input limits (from the actuators' ``ctrlrange``)."""
-        return self.model.actuator_ctrlrange[self._actuator_ids, 0].copy()
+        """Lower input limits."""
+        return self._limits[0].copy()
 
     @property
     def u_max(self) -> np.ndarray:
-        """Upper input limits (from the actuators' ``ctrlrange``)."""
-        return self.model.actuator_ctrlrange[self._actuator_ids, 1].copy()
+        """Upper input limits."""
+        return self._limits[1].copy()
 
     @property
     def nominal(self) -> ControlAffineModel | None:
@@ -237,13 +245,13 @@ class Plant:
     def measure(self) -> np.ndarray:
         """Output vector plus the seeded measurement noise."""
         y = self.output()
-        if np.any(self.noise_std > 0):
+        if self._noisy:
             y = y + self.noise_std * self._rng.standard_normal(self.ny)
         return y
 
     def saturate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the input the plant can apply and a per-input saturation flag."""
-        applied = np.clip(u, self.u_min, self.u_max)
+        applied = np.minimum(np.maximum(u, self._limits[0]), self._limits[1])
         return applied, applied != u
 
     def step(
@@ -266,13 +274,12 @@ class Plant:
             If ``u`` or ``w`` has the wrong shape or is not finite; the plant is untouched.
         """
         u = self._check_vector(u, self.nu, "input")
-        w = np.zeros(self.nw) if w is None else self._check_vector(w, self.nw, "disturbance")
+        w = self._w * 0.0 if w is None else self._check_vector(w, self.nw, "disturbance")
         applied, saturated = self.saturate(u)
         self._apply_input(applied)
         self._w = w
         self._advance(self.substeps)
-        x = self.state()
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(self.state()).all():
             raise PlantError(f"{self.name}: simulation diverged at t={self.time:.4f} s")
         return self.measure(), applied, saturated
 
@@ -292,6 +299,10 @@ class Plant:
         return self._qfrc
 
     def _check_vector(self, v: Sequence[float], n: int, what: str) -> np.ndarray:
+        if isinstance(v, np.ndarray) and v.shape == (n,) and v.dtype == np.float64:
+            if not np.isfinite(v).all():
+                check_finite(v, f"{self.name}: {what}")
+            return v.copy()
         try:
             arr = np.array(v, dtype=float).reshape(-1)
         except (TypeError, ValueError) as exc:

@@ -1,0 +1,188 @@
+"""Linear baseline controllers: PID and discrete LQR, and plant linearisation."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import mujoco
+import numpy as np
+import scipy.linalg
+
+from controllers.base import Controller, ControllerError, as_matrix, as_vector
+from plants.base import Plant
+from plants.nominal import ControlAffineModel
+
+
+class PID(Controller):
+    """Discrete PID per input, ``u_i = kp e + ki sum(e) dt + kd de/dt + u0``.
+
+    ``e = r[error_index] - y[error_index]``. With ``rate_index`` given, the derivative
+    term uses measured rates, ``de/dt = r[rate_index] - y[rate_index]`` (PD on a
+    mechanical state); otherwise a backward difference of ``e``. The integrator is
+    frozen while the output would exceed ``[u_min, u_max]`` (conditional anti-windup);
+    the command itself is not clipped, the plant reports any saturation.
+    """
+
+    name = "pid"
+
+    def __init__(
+        self,
+        dt: float,
+        kp: Any,
+        ki: Any = 0.0,
+        kd: Any = 0.0,
+        error_index: Sequence[int] = (0,),
+        rate_index: Sequence[int] | None = None,
+        u0: Any = 0.0,
+        u_min: Any = -np.inf,
+        u_max: Any = np.inf,
+    ) -> None:
+        super().__init__()
+        n = len(error_index)
+        if dt <= 0:
+            raise ControllerError("dt must be > 0")
+        self.dt = float(dt)
+        self.kp, self.ki, self.kd = (as_vector(g, n, k) for g, k in ((kp, "kp"), (ki, "ki"),
+                                                                      (kd, "kd")))
+        if np.any(self.kp < 0) or np.any(self.ki < 0) or np.any(self.kd < 0):
+            raise ControllerError("PID gains must be >= 0")
+        self.error_index = np.asarray(error_index, dtype=int)
+        self.rate_index = None if rate_index is None else np.asarray(rate_index, dtype=int)
+        if self.rate_index is not None and self.rate_index.shape != self.error_index.shape:
+            raise ControllerError("rate_index must have the length of error_index")
+        self.u0 = as_vector(u0, n, "u0")
+        self.u_min = np.broadcast_to(np.asarray(u_min, float), (n,))
+        self.u_max = np.broadcast_to(np.asarray(u_max, float), (n,))
+        self.reset()
+
+    def reset(self) -> None:
+        self._integral = np.zeros(len(self.error_index))
+        self._last_error: np.ndarray | None = None
+
+    def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
+        e = r[self.error_index] - y[self.error_index]
+        if self.rate_index is not None:
+            de = r[self.rate_index] - y[self.rate_index]
+        elif self._last_error is None:
+            de = np.zeros_like(e)
+        else:
+            de = (e - self._last_error) / self.dt
+        self._last_error = e
+        integral = self._integral + e * self.dt
+        u = self.u0 + self.kp * e + self.ki * integral + self.kd * de
+        inside = (u > self.u_min) & (u < self.u_max)
+        self._integral = np.where(inside, integral, self._integral)
+        return u
+
+    def describe(self) -> dict[str, Any]:
+        return {"controller": self.name, "kp": self.kp.tolist(), "ki": self.ki.tolist(),
+                "kd": self.kd.tolist(), "error_index": self.error_index.tolist()}
+
+
+class LQR(Controller):
+    """Discrete LQR state feedback ``u = u_eq - K (y - r)`` for a full-state output.
+
+    Built with :meth:`from_plant` (MuJoCo finite-difference linearisation) or
+    :meth:`from_model` (a nominal model); ``K`` comes from scipy's discrete Riccati
+    solver.
+    """
+
+    name = "lqr"
+
+    def __init__(self, a: np.ndarray, b: np.ndarray, q: Any, r: Any, u_eq: Any = 0.0) -> None:
+        super().__init__()
+        n, m = b.shape
+        self.a, self.b = np.asarray(a, float), np.asarray(b, float)
+        self.q = as_matrix(q, (n, n), "Q")
+        self.r = as_matrix(r, (m, m), "R")
+        if np.linalg.eigvalsh(self.q).min() < -1e-12:
+            raise ControllerError("Q must be positive semi-definite")
+        if np.linalg.eigvalsh(self.r).min() <= 0:
+            raise ControllerError("R must be positive definite")
+        try:
+            self.p = scipy.linalg.solve_discrete_are(self.a, self.b, self.q, self.r)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise ControllerError(f"no stabilising LQR solution: {exc}") from exc
+        self.k = np.linalg.solve(self.r + self.b.T @ self.p @ self.b, self.b.T @ self.p @ self.a)
+        self.u_eq = as_vector(u_eq, m, "u_eq")
+
+    @classmethod
+    def from_plant(cls, plant: Plant, x_eq: Any, u_eq: Any, q: Any, r: Any) -> LQR:
+        """LQR on ``linearize_plant(plant, x_eq, u_eq)``."""
+        a, b = linearize_plant(plant, x_eq, u_eq)
+        return cls(a, b, q, r, u_eq)
+
+    @classmethod
+    def from_model(cls, model: ControlAffineModel, dt: float, x_eq: Any, u_eq: Any, q: Any,
+                   r: Any) -> LQR:
+        """LQR on the zero-order-hold discretisation of a nominal model's linearisation."""
+        a, b = model.linearize(np.asarray(x_eq, float), np.asarray(u_eq, float))
+        ad, bd = zoh(a, b, dt)
+        return cls(ad, bd, q, r, u_eq)
+
+    @property
+    def closed_loop_poles(self) -> np.ndarray:
+        return np.linalg.eigvals(self.a - self.b @ self.k)
+
+    def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
+        return self.u_eq - self.k @ (y - r)
+
+    def describe(self) -> dict[str, Any]:
+        return {"controller": self.name, "K": self.k.tolist(), "u_eq": self.u_eq.tolist()}
+
+
+def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation of ``x' = A x + B u`` (matrix exponential)."""
+    n, m = b.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = a, b
+    e = scipy.linalg.expm(block * dt)
+    return e[:n, :n], e[:n, n:]
+
+
+def linearize_plant(
+    plant: Plant, x_eq: Any, u_eq: Any, eps: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sample-time Jacobians ``(A, B)`` of the plant's declared state at ``(x_eq, u_eq)``.
+
+    Uses ``mujoco.mjd_transitionFD`` for one physics step and chains it over the
+    ``substeps`` of a sample (input held). The declared state must be the plant's
+    ``[qpos, qvel]`` in some order (``plant.state()`` is used to find the permutation);
+    plants with other states (pneumatic pressures, omni-wheel rollers) should use
+    :meth:`LQR.from_model` on their nominal model instead.
+    """
+    model, data = plant.model, plant.data
+    if plant.python_dynamics or model.na or plant.nx != model.nq + model.nv or model.nq != model.nv:
+        raise ControllerError(
+            f"{plant.name}: declared state is not [qpos, qvel]; linearise its nominal model"
+        )
+    plant.set_state(x_eq)
+    u_eq = np.asarray(u_eq, float)
+    plant._apply_input(u_eq)
+    perm = _state_permutation(plant)
+    nv = model.nv
+    a1 = np.zeros((2 * nv, 2 * nv))
+    b1 = np.zeros((2 * nv, model.nu))
+    mujoco.mjd_transitionFD(model, data, eps, True, a1, b1, None, None)
+    a, b = np.eye(2 * nv), np.zeros((2 * nv, model.nu))
+    for _ in range(plant.substeps):
+        a, b = a1 @ a, a1 @ b + b1
+    ids = plant._actuator_ids
+    # tangent order [qpos, qvel] -> declared order
+    return a[np.ix_(perm, perm)], b[perm][:, ids]
+
+
+def _state_permutation(plant: Plant) -> np.ndarray:
+    """Indices ``p`` with ``declared = mujoco_state[p]`` for ``mujoco_state = [qpos, qvel]``."""
+    x0 = plant.state()
+    n = plant.nx
+    probe = np.arange(1, n + 1, dtype=float) * 1e-3
+    plant.data.qpos[:] = probe[: plant.model.nq]
+    plant.data.qvel[:] = probe[plant.model.nq:]
+    declared = plant.state()
+    plant.set_state(x0)
+    perm = np.array([int(round(v * 1e3)) - 1 for v in declared])
+    if sorted(perm) != list(range(n)):
+        raise ControllerError(f"{plant.name}: cannot map declared state onto [qpos, qvel]")
+    return perm

@@ -1,0 +1,116 @@
+"""Controllers by name, with each plant's baseline gains and default scenario.
+
+``make_controller(name, plant, **params)`` builds a controller for a plant; the
+baseline of each plant is ``BASELINES[plant.name]``. ``scenario(plant)`` gives the
+reference and initial state the CLI's ``simulate`` uses when none is given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from controllers.base import Controller, ControllerError
+from controllers.linear import LQR, PID
+from controllers.playback import Playback
+from controllers.references import Reference, constant, smooth_moves, steps
+from plants.base import Plant
+
+#: PID/PD gains per plant (SI units of the plant's signals)
+PID_GAINS: dict[str, dict[str, Any]] = {
+    # valve volts per metre of position error; derivative on the measured position
+    "pneumatic": {"kp": 60.0, "ki": 10.0, "kd": 6.0, "error_index": (0,)},
+    # joint torques: PD on joint angles with measured joint rates
+    "arm": {"kp": (120.0, 60.0), "kd": (20.0, 8.0), "error_index": (0, 1), "rate_index": (2, 3)},
+}
+
+#: LQR weights per plant: (Q diagonal, R diagonal)
+LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    "cartpole": ((1.0, 20.0, 0.5, 0.5), (1e-3,)),
+    "helicopter": ((10.0, 1.0, 10.0, 1.0, 1.0, 0.1, 1.0, 0.1), (1.0, 1.0)),
+    "omni": ((10.0, 1.0, 10.0, 1.0, 10.0, 1.0), (0.1, 0.1, 0.1)),
+    "arm": ((100.0, 100.0, 1.0, 1.0), (1e-3, 1e-3)),
+}
+
+BASELINES = {"pneumatic": "pid", "cartpole": "lqr", "arm": "pd", "omni": "lqr",
+             "helicopter": "lqr"}
+
+
+def _pid(plant: Plant, **params: Any) -> PID:
+    gains = dict(PID_GAINS.get(plant.name, {}))
+    gains.update(params)
+    if "kp" not in gains:
+        raise ControllerError(f"no default PID gains for {plant.name}; pass kp (and ki, kd)")
+    gains.setdefault("error_index", tuple(range(plant.nu)))
+    return PID(plant.dt, u_min=plant.u_min, u_max=plant.u_max, **gains)
+
+
+def _lqr(plant: Plant, q: Any = None, r: Any = None) -> LQR:
+    q_default, r_default = LQR_WEIGHTS.get(plant.name, ((1.0,) * plant.nx, (1.0,) * plant.nu))
+    q = np.diag(q_default) if q is None else q
+    r = np.diag(r_default) if r is None else r
+    x_eq = plant.default_state() if plant.name != "arm" else np.zeros(plant.nx)
+    if plant.name == "omni":  # rollers and wheels are not in the declared state
+        return LQR.from_model(plant.nominal, plant.dt, x_eq, np.zeros(plant.nu), q, r)
+    if plant.name == "pneumatic":
+        raise ControllerError("LQR needs a linear model; the pneumatic baseline is 'pid'")
+    return LQR.from_plant(plant, x_eq, np.zeros(plant.nu), q, r)
+
+
+def _playback(plant: Plant, file: str | None = None, u: Any = None) -> Playback:
+    if file is not None:
+        with np.load(file, allow_pickle=False) as z:
+            return Playback(z["time"], z["u"] if "u" in z.files else z["u_applied"])
+    if u is None:
+        raise ControllerError("playback needs file=PATH.npz (arrays time, u) or u=VALUES")
+    return Playback([0.0], np.broadcast_to(np.asarray(u, float), (1, plant.nu)))
+
+
+_FACTORIES: dict[str, Callable[..., Controller]] = {
+    "pid": _pid,
+    "pd": _pid,
+    "lqr": _lqr,
+    "playback": _playback,
+}
+
+
+def controller_names() -> list[str]:
+    """Names of all registered controllers (``baseline`` picks the plant's own)."""
+    return ["baseline", *_FACTORIES]
+
+
+def make_controller(name: str, plant: Plant, **params: Any) -> Controller:
+    """Build controller ``name`` for ``plant`` (``"baseline"``: the plant's baseline)."""
+    if name == "baseline":
+        name = BASELINES[plant.name]
+    if name not in _FACTORIES:
+        raise ControllerError(f"unknown controller {name!r}; known: {', '.join(controller_names())}")
+    try:
+        return _FACTORIES[name](plant, **params)
+    except TypeError as exc:
+        raise ControllerError(f"bad parameters for controller {name}: {exc}") from exc
+
+
+def scenario(plant: Plant) -> tuple[Reference, np.ndarray]:
+    """Default reference and initial state for exercising ``plant`` with its baseline."""
+    x0 = plant.default_state()
+    if plant.name == "pneumatic":
+        return steps([0, 4, 8, 12, 16], [[0.0], [0.05], [-0.05], [0.15], [-0.15]]), x0
+    if plant.name == "arm":
+        # the study's task: qd = [sin 0.5t, 2 cos 0.5t], started on the reference
+        def circle(t: float) -> np.ndarray:
+            return np.array([np.sin(0.5 * t), 2 * np.cos(0.5 * t),
+                             0.5 * np.cos(0.5 * t), -np.sin(0.5 * t)])
+        return circle, circle(0.0)
+    if plant.name == "cartpole":
+        x0 = np.array([0.0, 0.2, 0.0, 0.0])
+    elif plant.name == "omni":
+        x0 = np.array([1.0, 0.0, -0.5, 0.0, 0.5, 0.0])
+    elif plant.name == "helicopter":
+        x0 = np.array([1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    return constant(np.zeros(plant.ny)), x0
+
+
+__all__ = ["BASELINES", "controller_names", "make_controller", "scenario", "smooth_moves"]

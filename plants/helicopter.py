@@ -1,0 +1,133 @@
+"""Planar (hovering) helicopter with disturbances (SPEC §2 Example 3).
+
+State ``[x, x', y, y', theta, theta', phi, phi']`` (pitch ``theta``, roll ``phi``),
+inputs the pitch and roll torques (N m). The rotor thrust is held at the parameter
+``thrust`` (default ``m g``: hover), so the translational accelerations are
+``x'' = (T/m) cos(phi) sin(theta)`` and ``y'' = -(T/m) sin(phi)``, the study's printed
+form with ``T/m = 9.8``. Disturbances are forces on x, y and torques on pitch, roll.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from plants.base import Plant, Signal
+from plants.errors import PlantError
+from plants.nominal import ControlAffineModel
+
+_QPOS = np.array([0, 2, 4, 6])  # state indices of x, y, theta, phi
+_QVEL = _QPOS + 1
+
+
+@dataclasses.dataclass(frozen=True)
+class HelicopterParams:
+    """Physical parameters (SI). ``thrust`` NaN means hover thrust ``mass * gravity``."""
+
+    mass: float = 2.0
+    roll_inertia: float = 0.04
+    pitch_inertia: float = 0.05
+    yaw_inertia: float = 0.08
+    thrust: float = float("nan")
+    torque_limit: float = 5.0
+    gravity: float = 9.8
+
+
+class PlanarHelicopter(Plant):
+    """Hovering helicopter free in x, y, pitch and roll; altitude held."""
+
+    name = "helicopter"
+    xml_file = "helicopter.xml"
+    Params = HelicopterParams
+    state_signal = Signal(
+        ("x", "x_rate", "y", "y_rate", "pitch", "pitch_rate", "roll", "roll_rate"),
+        ("m", "m/s", "m", "m/s", "rad", "rad/s", "rad", "rad/s"),
+    )
+    input_signal = Signal(("pitch_torque", "roll_torque"), ("N m", "N m"))
+    output_signal = state_signal
+    disturbance_signal = Signal(
+        ("force_x", "force_y", "torque_pitch", "torque_roll"), ("N", "N", "N m", "N m")
+    )
+    disturbance_joints = ("x", "y", "pitch", "roll")
+    default_dt = 0.02
+    default_substeps = 10
+
+    @classmethod
+    def _make_params(cls, overrides: dict[str, float]) -> HelicopterParams:
+        thrust = overrides.pop("thrust", None)
+        params = super()._make_params(overrides)
+        if thrust is None:
+            thrust = params.mass * params.gravity
+        if not np.isfinite(thrust) or thrust < 0:
+            raise PlantError(f"{cls.name}: thrust must be finite and >= 0")
+        return dataclasses.replace(params, thrust=float(thrust))
+
+    def _edit_spec(self, spec: mujoco.MjSpec) -> None:
+        p = self.params
+        spec.option.gravity = [0.0, 0.0, -p.gravity]
+        body = spec.body("fuselage")
+        body.mass = p.mass
+        body.inertia = [p.roll_inertia, p.pitch_inertia, p.yaw_inertia]
+        upper = max(60.0, 2 * p.thrust)
+        spec.actuator("thrust").ctrlrange = [0.0, upper]
+        for name in ("pitch_torque", "roll_torque"):
+            spec.actuator(name).ctrlrange = [-p.torque_limit, p.torque_limit]
+
+    def actuator_names(self) -> tuple[str, ...]:
+        return self.input_signal.names
+
+    def _apply_input(self, u: np.ndarray) -> None:
+        super()._apply_input(u)
+        self.data.ctrl[self._thrust_id] = self.params.thrust
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._thrust_id = self._ids(mujoco.mjtObj.mjOBJ_ACTUATOR, ["thrust"])[0]
+        self.data.ctrl[self._thrust_id] = self.params.thrust
+
+    # named accessors
+    def position(self) -> np.ndarray:
+        return self.data.qpos[:2].copy()
+
+    def attitude(self) -> np.ndarray:
+        """``[pitch, roll]`` (rad)."""
+        return self.data.qpos[2:].copy()
+
+    def state(self) -> np.ndarray:
+        x = np.empty(8)
+        x[_QPOS] = self.data.qpos
+        x[_QVEL] = self.data.qvel
+        return x
+
+    def _write_state(self, x: np.ndarray) -> None:
+        self.data.qpos[:] = x[_QPOS]
+        self.data.qvel[:] = x[_QVEL]
+        self.data.ctrl[getattr(self, "_thrust_id", 0)] = self.params.thrust
+
+    def output(self) -> np.ndarray:
+        return self.state()
+
+    @property
+    def nominal(self) -> ControlAffineModel:
+        """The study's form: ``x'' = (T/m) cos phi sin theta``, ``y'' = -(T/m) sin phi``,
+        ``theta'' = u1 / I_pitch``, ``phi'' = u2 / I_roll``.
+
+        The garbled small coupling terms of the printed attitude equations (0.05, 0.07)
+        are not reproduced; the MuJoCo body adds the exact gyroscopic coupling of the
+        pitch-roll gimbal (``I_pitch cos^2 phi + I_yaw sin^2 phi`` about the pitch axis).
+        """
+        p = self.params
+        acc = p.thrust / p.mass
+
+        def f(x: np.ndarray) -> np.ndarray:
+            return np.array([x[1], acc * np.cos(x[6]) * np.sin(x[4]), x[3], -acc * np.sin(x[6]),
+                             x[5], 0.0, x[7], 0.0])
+
+        gmat = np.zeros((8, 2))
+        gmat[5, 0] = 1.0 / p.pitch_inertia
+        gmat[7, 1] = 1.0 / p.roll_inertia
+        return ControlAffineModel(f, lambda x: gmat, self.state_signal.names,
+                                  self.input_signal.names,
+                                  description="hover model of SPEC §2 Ex. 3 (no coupling terms)")

@@ -1,0 +1,74 @@
+"""Rigid-body terms ``M, C, G, J`` from Pinocchio, built from the plant's own MJCF."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+
+class RigidBodyModel:
+    """Pinocchio model of a fixed-base MuJoCo plant.
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+        Built by :func:`pinocchio.buildModelFromMJCF`.
+    frame : str
+        Name of the frame (an MJCF site) whose Jacobian :meth:`jacobian` returns.
+    plane : tuple of int, optional
+        World axes kept in the Jacobian (``(0, 2)`` for a robot in the x-z plane).
+    """
+
+    def __init__(self, model: pin.Model, frame: str, plane: tuple[int, ...] = (0, 1, 2)) -> None:
+        self.model = model
+        self.data = model.createData()
+        if not model.existFrame(frame):
+            raise ValueError(f"Pinocchio model has no frame {frame!r}")
+        self.frame_id = model.getFrameId(frame)
+        self.plane = list(plane)
+
+    @classmethod
+    def from_spec(cls, spec: mujoco.MjSpec, frame: str, plane: tuple[int, ...] = (0, 1, 2)):
+        """Build from a (possibly parameter-edited) MuJoCo spec via its MJCF text."""
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "model.xml"
+            path.write_text(spec.to_xml())
+            return cls(pin.buildModelFromMJCF(str(path)), frame, plane)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space inertia ``M(q)`` (CRBA, symmetrised)."""
+        m = pin.crba(self.model, self.data, np.asarray(q, dtype=float))
+        return np.triu(m) + np.triu(m, 1).T
+
+    def coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Coriolis/centrifugal matrix ``C(q, q')`` with ``M' - 2C`` skew."""
+        return pin.computeCoriolisMatrix(
+            self.model, self.data, np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        ).copy()
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Gravity torque ``G(q)``."""
+        return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float)).copy()
+
+    def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``C(q, q') q' + G(q)`` by RNEA with zero acceleration."""
+        n = self.model.nv
+        return pin.rnea(self.model, self.data, np.asarray(q, float), np.asarray(v, float),
+                        np.zeros(n)).copy()
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Translational Jacobian of the frame in world axes, rows ``plane``."""
+        q = np.asarray(q, dtype=float)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        j = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        return j[:3][self.plane].copy()
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Joint accelerations by ABA."""
+        return pin.aba(self.model, self.data, np.asarray(q, float), np.asarray(v, float),
+                       np.asarray(tau, float)).copy()

@@ -1,0 +1,127 @@
+"""Closed-loop simulation of a plant with a controller: :func:`rollout`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from plants.base import Plant
+from plants.errors import PlantError, check_finite
+from plants.trajectory import Trajectory, package_versions
+
+Signal = Callable[[float], Sequence[float]]
+
+
+class ControllerLike(Protocol):
+    """What :func:`rollout` needs of a controller (see ``controllers.base.Controller``)."""
+
+    stats: dict[str, float]
+
+    def reset(self) -> None: ...
+
+    def compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray: ...
+
+    def describe(self) -> dict[str, Any]: ...
+
+
+def _signal(value: Signal | Sequence[float] | None, n: int, what: str) -> Signal:
+    if value is None:
+        zeros = np.zeros(n)
+        return lambda t: zeros
+    if callable(value):
+        return value
+    const = np.asarray(value, dtype=float).reshape(-1)
+    if const.shape != (n,):
+        raise PlantError(f"constant {what} must have length {n}, got {const.size}")
+    check_finite(const, what)
+    return lambda t: const
+
+
+def rollout(
+    plant: Plant,
+    controller: ControllerLike,
+    reference: Signal | Sequence[float] | None = None,
+    duration: float = 10.0,
+    x0: Sequence[float] | None = None,
+    disturbance: Signal | Sequence[float] | None = None,
+    progress: bool = False,
+    metadata: dict[str, Any] | None = None,
+) -> Trajectory:
+    """Simulate ``plant`` under ``controller`` for ``duration`` seconds.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant; it is reset to ``x0`` (or its default state) first.
+    controller : Controller
+        Called once per sample as ``u = controller.compute(t, y, r)``.
+    reference : callable or array_like, optional
+        ``r(t)`` with the shape of the plant's outputs, or a constant (default zeros).
+    duration : float
+        Simulated time in seconds; ``round(duration / plant.dt)`` samples are taken.
+    x0 : array_like, optional
+        Initial declared state.
+    disturbance : callable or array_like, optional
+        ``w(t)`` with the shape of the plant's disturbance vector, held per sample.
+    progress : bool
+        Show a progress bar.
+    metadata : dict, optional
+        Extra entries merged into the trajectory metadata.
+
+    Raises
+    ------
+    PlantError
+        On a bad reference, disturbance or initial state, or when the controller returns
+        a non-finite input (nothing is recorded past that point).
+    """
+    if not (np.isfinite(duration) and duration > 0):
+        raise PlantError(f"duration must be a positive number of seconds, got {duration!r}")
+    n = max(1, int(round(duration / plant.dt)))
+    ref = _signal(reference, plant.ny, "reference")
+    dist = _signal(disturbance, plant.nw, "disturbance")
+    nq = plant.model.nq
+    rec = {
+        "time": np.arange(n) * plant.dt,
+        "state": np.empty((n, plant.nx)),
+        "output": np.empty((n, plant.ny)),
+        "reference": np.empty((n, plant.ny)),
+        "u_commanded": np.empty((n, plant.nu)),
+        "u_applied": np.empty((n, plant.nu)),
+        "saturated": np.zeros((n, plant.nu), dtype=bool),
+        "disturbance": np.empty((n, plant.nw)),
+        "qpos": np.empty((n, nq)),
+    }
+    stats: dict[str, np.ndarray] = {}
+    y = plant.reset(x0)
+    controller.reset()
+    for k in tqdm(range(n), disable=not progress, desc=f"rollout {plant.name}", unit="step"):
+        t = rec["time"][k]
+        r = np.asarray(ref(t), dtype=float)
+        w = np.asarray(dist(t), dtype=float)
+        rec["state"][k] = plant.state()
+        rec["qpos"][k] = plant.data.qpos
+        rec["output"][k] = y
+        rec["reference"][k] = r
+        rec["disturbance"][k] = w
+        u = controller.compute(t, y, r)
+        if u.shape != (plant.nu,) or not np.all(np.isfinite(u)):
+            raise PlantError(
+                f"controller {controller.describe().get('controller')} returned input "
+                f"{u.tolist()} at t={t:.4f} s (need {plant.nu} finite values)"
+            )
+        rec["u_commanded"][k] = u
+        y, rec["u_applied"][k], rec["saturated"][k] = plant.step(u, w)
+        for key, value in controller.stats.items():
+            stats.setdefault(key, np.full(n, np.nan))[k] = value
+    meta = {
+        "plant": plant.describe(),
+        "controller": controller.describe(),
+        "duration": n * plant.dt,
+        "x0": rec["state"][0].tolist(),
+        "versions": package_versions(),
+    }
+    meta.update(metadata or {})
+    return Trajectory(**rec, final_state=plant.state(), stats=stats, metadata=meta)

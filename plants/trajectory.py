@@ -1,0 +1,124 @@
+"""The :class:`Trajectory` record of a rollout and its atomic ``.npz`` + JSON file format.
+
+File format (readable without this package): ``NAME.npz`` holds the arrays below and
+``metadata`` (a JSON string); ``NAME.json`` beside it holds the same metadata. Both are
+written to a temporary file in the target folder and renamed into place.
+
+Arrays, for ``N`` samples at ``t_k = k dt``: ``time (N,)``, ``state (N, nx)``,
+``output (N, ny)`` (measured), ``reference (N, ny)``, ``u_commanded (N, nu)`` (from the
+controller), ``u_applied (N, nu)`` (after saturation, held over ``[t_k, t_k + dt)``),
+``saturated (N, nu)``, ``disturbance (N, nw)``, ``qpos (N, nq)`` (MuJoCo positions, for
+video), ``final_state (nx,)``, and one ``stats_<name> (N,)`` per controller statistic.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+_ARRAYS = ("time", "state", "output", "reference", "u_commanded", "u_applied", "saturated",
+           "disturbance", "qpos", "final_state")
+_VERSIONED = ("plantlab", "mujoco", "numpy", "scipy", "pin", "torch", "dm-control", "ruckig")
+
+
+def package_versions() -> dict[str, str]:
+    """Installed versions of the packages a run depends on."""
+    versions = {}
+    for name in _VERSIONED:
+        try:
+            versions[name] = importlib_metadata.version(name)
+        except importlib_metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+@dataclasses.dataclass
+class Trajectory:
+    """Closed-loop simulation record (see the module docstring for shapes)."""
+
+    time: np.ndarray
+    state: np.ndarray
+    output: np.ndarray
+    reference: np.ndarray
+    u_commanded: np.ndarray
+    u_applied: np.ndarray
+    saturated: np.ndarray
+    disturbance: np.ndarray
+    qpos: np.ndarray
+    final_state: np.ndarray
+    stats: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    metadata: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def dt(self) -> float:
+        return float(self.metadata.get("plant", {}).get("dt", self.time[1] - self.time[0]))
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def save(self, path: str | Path) -> Path:
+        """Write ``path`` (``.npz``) and its ``.json`` metadata atomically; return the path."""
+        path = Path(path).with_suffix(".npz")
+        arrays = {name: getattr(self, name) for name in _ARRAYS}
+        for name, values in arrays.items():
+            if values.dtype.kind == "f" and not np.all(np.isfinite(values)):
+                raise ValueError(f"trajectory field {name} holds NaN or inf; not saved")
+        arrays.update({f"stats_{k}": v for k, v in self.stats.items()})
+        meta = json.dumps(self.metadata, indent=2, sort_keys=True, default=_json_default)
+        arrays["metadata"] = np.array(meta)
+        atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
+        atomic_write(path.with_suffix(".json"), lambda f: f.write(meta.encode()))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        """Read a trajectory written by :meth:`save`."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no trajectory file {path}")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                fields = {name: z[name] for name in _ARRAYS}
+                stats = {k[6:]: z[k] for k in z.files if k.startswith("stats_")}
+                meta = json.loads(str(z["metadata"]))
+        except (KeyError, ValueError, OSError) as exc:
+            raise ValueError(f"{path} is not a plantlab trajectory: {exc}") from exc
+        return cls(**fields, stats=stats, metadata=meta)
+
+
+def atomic_write(path: Path, write: Any) -> None:
+    """Call ``write(file)`` on a temporary file beside ``path``, then rename it into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_json(path: str | Path, obj: Any) -> Path:
+    """Write ``obj`` as indented JSON, atomically."""
+    path = Path(path)
+    text = json.dumps(obj, indent=2, sort_keys=True, default=_json_default)
+    atomic_write(path, lambda f: f.write(text.encode()))
+    return path
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
