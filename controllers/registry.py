@@ -23,7 +23,7 @@ PID_GAINS: dict[str, dict[str, Any]] = {
     # valve volts per metre of position error; derivative on the measured position
     "pneumatic": {"kp": 60.0, "ki": 10.0, "kd": 6.0, "error_index": (0,)},
     # joint torques: PD on joint angles with measured joint rates
-    "arm": {"kp": (120.0, 60.0), "kd": (20.0, 8.0), "error_index": (0, 1), "rate_index": (2, 3)},
+    "arm": {"kp": (100.0, 30.0), "kd": (10.0, 2.0), "error_index": (0, 1), "rate_index": (2, 3)},
 }
 
 #: LQR weights per plant: (Q diagonal, R diagonal)

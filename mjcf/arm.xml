@@ -13,7 +13,7 @@
   </default>
   <worldbody>
     <light name="top" pos="0.2 -1.5 2.5" dir="0 0.5 -1"/>
-    <geom name="floor" type="plane" size="2 2 0.1" pos="0 0 -0.8" material="grid"/>
+    <geom name="floor" type="plane" size="2 2 1" pos="0 0 -0.8" material="grid"/>
     <geom name="mount" type="box" pos="0 0.06 -0.4" size="0.04 0.02 0.4" material="dark"/>
     <camera name="main" pos="0.1 -2.0 0.1" xyaxes="1 0 0 0 0 1" mode="fixed"/>
     <body name="link1" pos="0 0 0">

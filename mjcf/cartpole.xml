@@ -10,7 +10,7 @@
   </default>
   <worldbody>
     <light name="top" pos="0 -2 4" dir="0 0.5 -1"/>
-    <geom name="floor" type="plane" size="8 2 0.1" pos="0 0 -0.15" material="grid"/>
+    <geom name="floor" type="plane" size="8 2 1" pos="0 0 -0.15" material="grid"/>
     <geom name="rail" type="capsule" fromto="-5 0 0 5 0 0" size="0.02" material="dark"/>
     <camera name="main" pos="0 -4.5 0.9" xyaxes="1 0 0 0 0.15 1" mode="fixed"/>
     <body name="cart" pos="0 0 0">

@@ -12,7 +12,7 @@
   </default>
   <worldbody>
     <light name="top" pos="0 0 6" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="30 30 0.1" material="grid"/>
+    <geom name="floor" type="plane" size="30 30 2" material="grid"/>
     <body name="carriage" pos="0 0 1.5">
       <joint name="x" type="slide" axis="1 0 0"/>
       <joint name="y" type="slide" axis="0 1 0"/>

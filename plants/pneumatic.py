@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
@@ -277,15 +278,9 @@ class PneumaticServo(Plant):
         self._p1 = self._p2 = p.ambient_pressure
 
     # ------------------------------------------------------------------ interface
-    @property
-    def u_min(self) -> np.ndarray:
-        """Lower valve command limit (V)."""
-        return np.array([-self.valve_limit])
-
-    @property
-    def u_max(self) -> np.ndarray:
-        """Upper valve command limit (V)."""
-        return np.array([self.valve_limit])
+    def _input_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Valve command limits ``(-5 V, +5 V)`` (no MJCF actuator carries them)."""
+        return np.array([-self.valve_limit]), np.array([self.valve_limit])
 
     def actuator_names(self) -> tuple[str, ...]:
         """None: the valve command drives the Python chamber model, not an MJCF actuator."""
@@ -294,7 +289,7 @@ class PneumaticServo(Plant):
     def _apply_input(self, u: np.ndarray) -> None:
         self._u = float(u[0])
 
-    def reset(self, x0=None) -> np.ndarray:
+    def reset(self, x0: Sequence[float] | None = None) -> np.ndarray:
         """Reset as :meth:`Plant.reset`; the valves start closed until the next step."""
         self._u = 0.0
         return super().reset(x0)
@@ -383,11 +378,20 @@ class PneumaticServo(Plant):
 
     # ------------------------------------------------------------------ dynamics
     def dynamics(self, x: np.ndarray, u: float, w: float = 0.0) -> np.ndarray:
-        """The continuous-time model ``x' = f(x, u, w)`` (end stops not modelled).
+        """The continuous-time model ``x' = f(x, u, w)``, ``[x', x'', p1', p2']``.
 
-        The same equations the plant integrates, for paper-mode studies and checks:
-        ``[x', x'', p1', p2']`` with the unmodified flow law limits described in the
-        module docstring left out (they only act at the step level).
+        The equations the plant integrates, for paper-mode studies and checks. Not
+        modelled here: the end stops (MuJoCo joint limits) and the per-substep limiter
+        that keeps valve flow from carrying a chamber past its source pressure.
+
+        Parameters
+        ----------
+        x : array_like, shape (4,)
+            State ``[position, velocity, p1, p2]``.
+        u : float
+            Valve command (V), not saturated here.
+        w : float, optional
+            Load-force disturbance (N, up positive).
         """
         p = self.params
         pos, vel, p1, p2 = (float(v) for v in x)

@@ -1,0 +1,1 @@
+"""Studies of SPEC.md as registered experiments, and the ``plantlab`` CLI."""

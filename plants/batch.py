@@ -1,0 +1,139 @@
+"""Batched rollouts on both cores.
+
+- :func:`open_loop_batch`: many initial states and input sequences through
+  ``mujoco.rollout`` (one thread per ``MjData``, no Python in the loop).
+- :func:`closed_loop_batch`: many initial states under a registered controller, split
+  over worker processes (Python controllers hold the GIL, so threads would not help).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+from tqdm.auto import tqdm
+
+from plants.base import Plant
+from plants.errors import PlantError, check_finite
+from plants.trajectory import Trajectory
+
+_FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def open_loop_batch(
+    plant: Plant, x0: np.ndarray, inputs: np.ndarray, nthread: int = 2
+) -> np.ndarray:
+    """Simulate open-loop input sequences from many initial states.
+
+    Parameters
+    ----------
+    plant : Plant
+        A plant whose dynamics are all in MuJoCo (``python_dynamics`` False).
+    x0 : ndarray, shape (B, nx)
+        Initial declared states.
+    inputs : ndarray, shape (B, N, nu) or (N, nu)
+        Inputs per sample (held over the sample, saturated like :meth:`Plant.step`).
+    nthread : int
+        Threads for ``mujoco.rollout``.
+
+    Returns
+    -------
+    ndarray, shape (B, N, nx)
+        Declared states at the end of each sample.
+    """
+    if plant.python_dynamics:
+        raise PlantError(f"{plant.name} integrates states in Python; use closed_loop_batch")
+    x0 = np.atleast_2d(np.asarray(x0, dtype=float))
+    inputs = np.asarray(inputs, dtype=float)
+    if inputs.ndim == 2:
+        inputs = np.broadcast_to(inputs, (x0.shape[0], *inputs.shape))
+    if x0.shape[1] != plant.nx or inputs.shape[0] != x0.shape[0] or inputs.shape[2] != plant.nu:
+        raise PlantError(
+            f"open_loop_batch: need x0 (B, {plant.nx}) and inputs (B, N, {plant.nu}), "
+            f"got {x0.shape} and {inputs.shape}"
+        )
+    check_finite(x0, "initial states")
+    check_finite(inputs, "inputs")
+    batch, nsample, _ = inputs.shape
+    model, data = plant.model, plant.data
+    nstate = mujoco.mj_stateSize(model, _FULL)
+    initial = np.empty((batch, nstate))
+    for b in range(batch):
+        plant.set_state(x0[b])
+        mujoco.mj_getState(model, data, initial[b], _FULL)
+    plant._apply_input(np.zeros(plant.nu))
+    template = data.ctrl.copy()
+    ctrl = np.broadcast_to(template, (batch, nsample, model.nu)).copy()
+    flat = inputs.reshape(-1, plant.nu)
+    applied = np.array([plant.saturate(u)[0] for u in flat]).reshape(inputs.shape)
+    ctrl[:, :, plant._actuator_ids] = applied
+    ctrl = np.repeat(ctrl, plant.substeps, axis=1)
+    datas = [mujoco.MjData(model) for _ in range(max(1, nthread))]
+    states, _ = mj_rollout.rollout(model, datas, initial, ctrl)
+    sampled = states[:, plant.substeps - 1 :: plant.substeps]
+    out = np.empty((batch, nsample, plant.nx))
+    for b in range(batch):
+        for k in range(nsample):
+            mujoco.mj_setState(model, data, sampled[b, k], _FULL)
+            out[b, k] = plant.state()
+    plant.reset()
+    return out
+
+
+def _closed_loop_worker(job: dict[str, Any]) -> tuple[int, Trajectory]:
+    from controllers.registry import make_controller, scenario
+    from plants.registry import make
+    from plants.rollout import rollout
+
+    plant = make(job["plant"], **job["plant_kwargs"])
+    controller = make_controller(job["controller"], plant, **job["controller_kwargs"])
+    reference, _ = scenario(plant)
+    return job["index"], rollout(plant, controller, reference, job["duration"], job["x0"])
+
+
+def closed_loop_batch(
+    plant: str,
+    controller: str,
+    x0: Sequence[Sequence[float]],
+    duration: float,
+    plant_kwargs: dict[str, Any] | None = None,
+    controller_kwargs: dict[str, Any] | None = None,
+    workers: int = 2,
+    progress: bool = True,
+) -> list[Trajectory]:
+    """Closed-loop rollouts of a registered plant and controller from many initial states.
+
+    Each rollout uses the plant's default scenario reference (``controllers.registry
+    .scenario``). ``workers`` processes share the batch; ``workers=1`` runs in-process.
+    Results come back in the order of ``x0``.
+    """
+    x0 = [np.asarray(x, dtype=float) for x in x0]
+    jobs = [
+        {"index": i, "plant": plant, "plant_kwargs": plant_kwargs or {}, "controller": controller,
+         "controller_kwargs": controller_kwargs or {}, "duration": duration, "x0": x}
+        for i, x in enumerate(x0)
+    ]
+    results: list[Trajectory | None] = [None] * len(jobs)
+    bar = tqdm(total=len(jobs), disable=not progress, desc=f"batch {plant}", unit="rollout")
+    if workers <= 1:
+        for job in jobs:
+            i, traj = _closed_loop_worker(job)
+            results[i] = traj
+            bar.update()
+    else:
+        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+        ctx = multiprocessing.get_context(method)
+        with ProcessPoolExecutor(max_workers=min(workers, os.cpu_count() or 1),
+                                 mp_context=ctx) as pool:
+            for fut in as_completed([pool.submit(_closed_loop_worker, j) for j in jobs]):
+                i, traj = fut.result()
+                results[i] = traj
+                bar.update()
+    bar.close()
+    return results  # type: ignore[return-value]
