@@ -21,7 +21,7 @@ from plants.base import Plant
 #: PID/PD gains per plant (SI units of the plant's signals)
 PID_GAINS: dict[str, dict[str, Any]] = {
     # valve volts per metre of position error; derivative on the measured position
-    "pneumatic": {"kp": 60.0, "ki": 10.0, "kd": 6.0, "error_index": (0,)},
+    "pneumatic": {"kp": 40.0, "ki": 0.0, "kd": 2.0, "error_index": (0,)},
     # joint torques: PD on joint angles with measured joint rates
     "arm": {"kp": (100.0, 30.0), "kd": (10.0, 2.0), "error_index": (0, 1), "rate_index": (2, 3)},
 }

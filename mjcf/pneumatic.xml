@@ -20,8 +20,8 @@
   </asset>
   <worldbody>
     <light name="key" pos="0.6 -1.5 1.5" dir="-0.3 0.8 -0.6"/>
-    <geom name="floor" type="plane" size="1 1 0.05" pos="0 0 -0.31" material="grid"/>
-    <camera name="main" pos="0 -2.0 0.33" xyaxes="1 0 0 0 0 1" mode="fixed"/>
+    <geom name="floor" type="plane" size="1 1 0.5" pos="0 0 -0.31" material="grid"/>
+    <camera name="main" pos="0 -1.7 0.33" xyaxes="1 0 0 0 0 1" mode="fixed"/>
     <!-- stationary cylinder: transparent barrel, end caps, air ports, mounting plate -->
     <geom name="barrel" type="cylinder" pos="0 0 0" size="0.02 0.26" material="glass"/>
     <geom name="cap_bottom" type="cylinder" pos="0 0 -0.2675" size="0.026 0.0075"

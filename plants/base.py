@@ -37,6 +37,28 @@ class Signal:
         return len(self.names)
 
 
+class _CheckedSpec:
+    """A view of an :class:`mujoco.MjSpec` whose element look-ups fail with a clear error."""
+
+    _KINDS = ("body", "joint", "geom", "site", "actuator", "sensor", "camera", "material")
+
+    def __init__(self, spec: mujoco.MjSpec, where: str) -> None:
+        self._spec, self._where = spec, where
+
+    def __getattr__(self, attr: str) -> Any:
+        found = getattr(self._spec, attr)
+        if attr not in self._KINDS:
+            return found
+
+        def lookup(name: str) -> Any:
+            element = found(name)
+            if element is None:
+                raise PlantError(f"{self._where} has no {attr} named {name!r}")
+            return element
+
+        return lookup
+
+
 class Plant:
     """A MuJoCo plant sampled at ``dt`` with ``substeps`` physics steps per sample.
 
@@ -95,7 +117,7 @@ class Plant:
         self.params = self._make_params(params)
         self.mjcf_path = Path(mjcf_path) if mjcf_path is not None else mjcf.path(self.xml_file)
         self.spec = self._load_spec(self.mjcf_path)
-        self._edit_spec(self.spec)
+        self._edit_spec(_CheckedSpec(self.spec, f"{self.name}: MJCF {self.mjcf_path.name}"))
         try:
             self.model = self.spec.compile()
         except Exception as exc:  # MuJoCo raises ValueError with its compiler message

@@ -1,0 +1,104 @@
+"""Spec conformance of every registered plant (parameterised over the registry)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import plants
+from plants.errors import PlantError
+
+NAMES = plants.plant_names()
+
+
+@pytest.fixture(params=NAMES)
+def plant(request):
+    return plants.make(request.param)
+
+
+def test_signals_declared(plant):
+    assert len(plant.state()) == plant.nx
+    assert plant.output().shape == (plant.ny,)
+    assert plant.u_min.shape == plant.u_max.shape == (plant.nu,)
+    assert np.all(plant.u_min < plant.u_max)
+    assert plant.dt > 0 and plant.substeps >= 1
+    assert plant.model.opt.timestep == pytest.approx(plant.dt / plant.substeps)
+    assert plant.model.camera(plant.camera) is not None
+    meta = plant.describe()
+    assert meta["plant"] == plant.name and len(meta["states"]) == plant.nx
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_deterministic_under_seed(name):
+    rng = np.random.default_rng(1)
+    runs = []
+    for _ in range(2):
+        p = plants.make(name, noise_std=0.01, seed=7)
+        lo, hi = np.maximum(p.u_min, -5), np.minimum(p.u_max, 5)
+        inputs = np.random.default_rng(3).uniform(lo, hi, (20, p.nu))
+        ys = [p.step(u)[0] for u in inputs]
+        runs.append((np.array(ys), p.state()))
+    assert np.array_equal(runs[0][0], runs[1][0])
+    assert np.array_equal(runs[0][1], runs[1][1])
+    del rng
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_refuses_non_finite_input(plant, bad):
+    x = plant.state().copy()
+    t = plant.time
+    u = np.zeros(plant.nu)
+    u[0] = bad
+    with pytest.raises(PlantError, match="finite"):
+        plant.step(u)
+    assert np.array_equal(plant.state(), x) and plant.time == t
+    with pytest.raises(PlantError, match="finite"):
+        plant.step(np.zeros(plant.nu), np.full(plant.nw, bad))
+    with pytest.raises(PlantError, match="finite"):
+        plant.set_state(np.full(plant.nx, bad))
+
+
+def test_refuses_wrong_shapes(plant):
+    with pytest.raises(PlantError, match="shape"):
+        plant.step(np.zeros(plant.nu + 1))
+    with pytest.raises(PlantError, match="shape"):
+        plant.set_state(np.zeros(plant.nx + 1))
+
+
+def test_saturation_reported_not_silent(plant):
+    u = plant.u_max * 3.0 + 1.0
+    _, applied, saturated = plant.step(u)
+    assert saturated.any()
+    assert np.all(applied <= plant.u_max + 1e-12)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_unknown_parameter_refused(name):
+    with pytest.raises(PlantError, match="unknown parameter"):
+        plants.make(name, no_such_parameter=1.0)
+
+
+def test_unknown_plant_refused():
+    with pytest.raises(PlantError, match="unknown plant"):
+        plants.make("teapot")
+
+
+def test_malformed_mjcf_refused(tmp_path):
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody><body><geom type='sphere'</body></mujoco>")
+    with pytest.raises(PlantError, match="malformed MJCF"):
+        plants.make("cartpole", mjcf_path=bad)
+    missing = tmp_path / "other.xml"
+    missing.write_text("<mujoco><worldbody><body name='cart'><joint name='slider' "
+                       "type='slide'/><geom size='0.1'/></body></worldbody></mujoco>")
+    with pytest.raises(PlantError):
+        plants.make("cartpole", mjcf_path=missing)
+
+
+def test_bad_sample_time_refused():
+    with pytest.raises(PlantError, match="dt"):
+        plants.make("cartpole", dt=-0.01)
+    with pytest.raises(PlantError, match="substeps"):
+        plants.make("cartpole", substeps=0)
+    with pytest.raises(PlantError, match="mass"):
+        plants.make("cartpole", pole_mass=-1.0)
