@@ -153,14 +153,15 @@ def linearize_plant(
     :meth:`LQR.from_model` on their nominal model instead.
     """
     model, data = plant.model, plant.data
-    if plant.python_dynamics or model.na or plant.nx != model.nq + model.nv or model.nq != model.nv:
+    select = plant.physics_selection()
+    if (select is None or model.na or model.nq != model.nv or select.shape[0] != select.shape[1]
+            or not np.array_equal(np.sort(select, axis=1)[:, -1], np.ones(plant.nx))):
         raise ControllerError(
             f"{plant.name}: declared state is not [qpos, qvel]; linearise its nominal model"
         )
+    perm = np.argmax(select, axis=1)
     plant.set_state(x_eq)
-    u_eq = np.asarray(u_eq, float)
-    plant._apply_input(u_eq)
-    perm = _state_permutation(plant)
+    plant._apply_input(np.asarray(u_eq, float))
     nv = model.nv
     a1 = np.zeros((2 * nv, 2 * nv))
     b1 = np.zeros((2 * nv, model.nu))
@@ -171,18 +172,3 @@ def linearize_plant(
     ids = plant._actuator_ids
     # tangent order [qpos, qvel] -> declared order
     return a[np.ix_(perm, perm)], b[perm][:, ids]
-
-
-def _state_permutation(plant: Plant) -> np.ndarray:
-    """Indices ``p`` with ``declared = mujoco_state[p]`` for ``mujoco_state = [qpos, qvel]``."""
-    x0 = plant.state()
-    n = plant.nx
-    probe = np.arange(1, n + 1, dtype=float) * 1e-3
-    plant.data.qpos[:] = probe[: plant.model.nq]
-    plant.data.qvel[:] = probe[plant.model.nq:]
-    declared = plant.state()
-    plant.set_state(x0)
-    perm = np.array([int(round(v * 1e3)) - 1 for v in declared])
-    if sorted(perm) != list(range(n)):
-        raise ControllerError(f"{plant.name}: cannot map declared state onto [qpos, qvel]")
-    return perm

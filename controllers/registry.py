@@ -86,7 +86,8 @@ def make_controller(name: str, plant: Plant, **params: Any) -> Controller:
     if name == "baseline":
         name = BASELINES[plant.name]
     if name not in _FACTORIES:
-        raise ControllerError(f"unknown controller {name!r}; known: {', '.join(controller_names())}")
+        known = ", ".join(controller_names())
+        raise ControllerError(f"unknown controller {name!r}; known: {known}")
     try:
         return _FACTORIES[name](plant, **params)
     except TypeError as exc:

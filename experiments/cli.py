@@ -90,7 +90,8 @@ def cmd_simulate(args: argparse.Namespace) -> None:
         if args.video:
             video = Path(args.video)
             write_video(plant, traj, video, fps=args.fps)
-    print(f"wrote {Path(args.out) / 'trajectory.npz'}" + (f" and {args.video}" if args.video else ""))
+    print(f"wrote {Path(args.out) / 'trajectory.npz'}"
+          + (f" and {args.video}" if args.video else ""))
 
 
 def _trajectory_metrics(traj: Trajectory) -> dict[str, Any]:
@@ -102,9 +103,9 @@ def _trajectory_metrics(traj: Trajectory) -> dict[str, Any]:
         "plant": traj.metadata["plant"]["plant"],
         "controller": traj.metadata["controller"]["controller"],
         "duration_s": traj.metadata["duration"],
-        "rms_error": dict(zip(names, np.sqrt((err**2).mean(axis=0)).tolist())),
-        "max_abs_error": dict(zip(names, np.abs(err).max(axis=0).tolist())),
-        "final_error": dict(zip(names, err[-1].tolist())),
+        "rms_error": dict(zip(names, np.sqrt((err**2).mean(axis=0)).tolist(), strict=True)),
+        "max_abs_error": dict(zip(names, np.abs(err).max(axis=0).tolist(), strict=True)),
+        "final_error": dict(zip(names, err[-1].tolist(), strict=True)),
         "max_abs_input": np.abs(traj.u_applied).max(axis=0).tolist(),
         "saturated_samples": int(traj.saturated.any(axis=1).sum()),
         "solve_ms_median": None if solve is None else float(np.median(solve)),

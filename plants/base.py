@@ -183,7 +183,8 @@ class Plant:
             i = mujoco.mj_name2id(self.model, kind, n)
             if i < 0:
                 kind_name = kind.name[6:].lower()
-                raise PlantError(f"{self.name}: MJCF {self.mjcf_path.name} has no {kind_name} {n!r}")
+                where = f"{self.name}: MJCF {self.mjcf_path.name}"
+                raise PlantError(f"{where} has no {kind_name} {n!r}")
             ids.append(i)
         return ids
 
@@ -236,6 +237,30 @@ class Plant:
         """The study's nominal model ``x' = f(x) + g(x) u``, or ``None``."""
         return None
 
+    def physics_selection(self) -> np.ndarray | None:
+        """Matrix ``S`` with ``state() == S @ [qpos, qvel]``, or ``None`` if there is none.
+
+        Found by probing: it exists when the declared state is a selection (or any linear
+        map) of MuJoCo's positions and velocities, i.e. for plants without Python states.
+        """
+        if self.python_dynamics:
+            return None
+        nq, nv = self.model.nq, self.model.nv
+        saved = self.data.qpos.copy(), self.data.qvel.copy()
+        columns = []
+        for i in range(nq + nv):
+            e = np.zeros(nq + nv)
+            e[i] = 1.0
+            self.data.qpos[:], self.data.qvel[:] = e[:nq], e[nq:]
+            columns.append(self.state())
+        select = np.array(columns).T
+        probe = np.random.default_rng(0).standard_normal(nq + nv)
+        self.data.qpos[:], self.data.qvel[:] = probe[:nq], probe[nq:]
+        linear = np.allclose(self.state(), select @ probe, rtol=0, atol=1e-12)
+        self.data.qpos[:], self.data.qvel[:] = saved
+        mujoco.mj_forward(self.model, self.data)
+        return select if linear else None
+
     def default_state(self) -> np.ndarray:
         """The state :meth:`reset` starts from when given none."""
         return np.zeros(self.nx)
@@ -272,7 +297,10 @@ class Plant:
         return y
 
     def saturate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return the input the plant can apply and a per-input saturation flag."""
+        """Return the input the plant can apply and a per-input saturation flag.
+
+        ``u`` has shape ``(..., nu)``; leading axes are a batch.
+        """
         applied = np.minimum(np.maximum(u, self._limits[0]), self._limits[1])
         return applied, applied != u
 

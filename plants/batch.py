@@ -47,7 +47,8 @@ def open_loop_batch(
     ndarray, shape (B, N, nx)
         Declared states at the end of each sample.
     """
-    if plant.python_dynamics:
+    select = plant.physics_selection()
+    if select is None:
         raise PlantError(f"{plant.name} integrates states in Python; use closed_loop_batch")
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
     inputs = np.asarray(inputs, dtype=float)
@@ -70,18 +71,12 @@ def open_loop_batch(
     plant._apply_input(np.zeros(plant.nu))
     template = data.ctrl.copy()
     ctrl = np.broadcast_to(template, (batch, nsample, model.nu)).copy()
-    flat = inputs.reshape(-1, plant.nu)
-    applied = np.array([plant.saturate(u)[0] for u in flat]).reshape(inputs.shape)
-    ctrl[:, :, plant._actuator_ids] = applied
+    ctrl[:, :, plant._actuator_ids] = plant.saturate(inputs)[0]
     ctrl = np.repeat(ctrl, plant.substeps, axis=1)
     datas = [mujoco.MjData(model) for _ in range(max(1, nthread))]
     states, _ = mj_rollout.rollout(model, datas, initial, ctrl)
     sampled = states[:, plant.substeps - 1 :: plant.substeps]
-    out = np.empty((batch, nsample, plant.nx))
-    for b in range(batch):
-        for k in range(nsample):
-            mujoco.mj_setState(model, data, sampled[b, k], _FULL)
-            out[b, k] = plant.state()
+    out = sampled[..., 1 : 1 + model.nq + model.nv] @ select.T  # FULLPHYSICS: time, qpos, qvel
     plant.reset()
     return out
 

@@ -140,7 +140,8 @@ def pendulum_model(params: CartPoleParams, printed: bool = True) -> ControlAffin
         return 4.0 / 3.0 - m * a * np.cos(x[0]) ** 2
 
     def f(x: np.ndarray) -> np.ndarray:
-        return np.array([x[1], ((g / l) * np.sin(x[0]) - c * x[1] ** 2 * np.sin(2 * x[0])) / den(x)])
+        num = (g / l) * np.sin(x[0]) - c * x[1] ** 2 * np.sin(2 * x[0])
+        return np.array([x[1], num / den(x)])
 
     def gfun(x: np.ndarray) -> np.ndarray:
         return np.array([[0.0], [-(a / l) * np.cos(x[0]) / den(x)]])

@@ -256,13 +256,15 @@ class OmniRobot(Plant):
         base = joint("x")
         wheels = [joint(w) for w in WHEELS]
         wheel_bodies = [int(m.jnt_bodyid[j]) for j in wheels]
-        rollers = []
+        rollers, placement = [], []
         for b in wheel_bodies:
             children = [i for i in range(m.nbody) if m.body_parentid[i] == b]
             rollers.append([m.body_dofadr[i] for i in children])
+            # roller angle from the wheel's bottom (wheel frame: x axle, z up at qpos0)
+            placement.append([np.arctan2(m.body_pos[i, 1], -m.body_pos[i, 2]) for i in children])
         first_roller = int(np.flatnonzero(m.body_parentid == wheel_bodies[0])[0])
         roller_geom = int(m.body_geomadr[first_roller])
-        rho = float(m.geom_size[roller_geom, 1])
+        semi_axis, rho = (float(v) for v in m.geom_size[roller_geom, :2])
         radius = float(np.linalg.norm(m.body_pos[first_roller])) + rho
         # wheel positions and axle directions in the base frame (wheels are children of base)
         pos = m.body_pos[wheel_bodies, :2]
@@ -278,6 +280,9 @@ class OmniRobot(Plant):
             wheel_dof=np.array([m.jnt_dofadr[j] for j in wheels]),
             roller_dof=np.array(rollers),
             roller_dof_all=np.array(rollers).ravel(),
+            roller_placement=np.array(placement),
+            roller_semi_axis=semi_axis,
+            wheel_qpos=np.array([m.jnt_qposadr[j] for j in wheels]),
             roller_geom=roller_geom,
             radius=radius,
             roller_radius=rho,
@@ -311,8 +316,23 @@ class OmniRobot(Plant):
         self.data.qvel[k.wheel_dof] = self.no_slip_wheel_speeds(x)
         phi = x[4] + k.alpha
         lateral = -np.sin(phi) * x[1] + np.cos(phi) * x[3]  # v . n_i
-        # every roller of wheel i spins as it must when it reaches the floor (same axis sense)
-        self.data.qvel[k.roller_dof] = (lateral / k.roller_radius)[:, None]
+        self.data.qvel[k.roller_dof] = lateral[:, None] / self._roller_lever()
+
+    def _roller_lever(self) -> np.ndarray:
+        """Distance, shape (3, n_rollers), from each roller's axis to its floor contact.
+
+        An ellipsoid roller (semi-axes a along its axis, rho across) tilted by theta from the
+        bottom touches the floor at ``rho^2 cos(theta) / sqrt(a^2 sin^2 + rho^2 cos^2)`` from
+        its axis; rollers away from the bottom get the value at which they will touch down
+        (half a roller pitch), so that every roller spins as rolling requires.
+        """
+        k = self._kin
+        half_pitch = np.pi / k.roller_placement.shape[1]
+        theta = k.roller_placement + self.data.qpos[k.wheel_qpos][:, None]
+        theta = np.minimum(np.abs(np.angle(np.exp(1j * theta))), half_pitch)
+        a, rho = k.roller_semi_axis, k.roller_radius
+        c, s = np.cos(theta), np.sin(theta)
+        return rho**2 * c / np.sqrt((a * s) ** 2 + (rho * c) ** 2)
         self.data.qacc_warmstart[:] = 0.0
 
     def output(self) -> np.ndarray:

@@ -52,7 +52,8 @@ class RigidBodyModel:
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Gravity torque ``G(q)``."""
-        return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float)).copy()
+        q = np.asarray(q, dtype=float)
+        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
 
     def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``C(q, q') q' + G(q)`` by RNEA with zero acceleration."""

@@ -95,7 +95,7 @@ def test_closed_loop_batch_matches_in_process_rollouts():
     x0s = [[0.0, 0.1, 0.0, 0.0], [0.0, -0.15, 0.0, 0.0], [0.2, 0.05, 0.0, 0.0]]
     batch = closed_loop_batch("cartpole", "lqr", x0s, 0.5, workers=2, progress=False)
     serial = closed_loop_batch("cartpole", "lqr", x0s, 0.5, workers=1, progress=False)
-    for a, b, x0 in zip(batch, serial, x0s):
+    for a, b, x0 in zip(batch, serial, x0s, strict=True):
         np.testing.assert_array_equal(a.state, b.state)
         np.testing.assert_array_equal(a.state[0], x0)
 

@@ -1,0 +1,154 @@
+"""Plant-library speed: physics steps/s, closed-loop real-time factor, render rate, batches.
+
+Run ``python -m bench.plants [--quick] [--json]`` or ``plantlab bench``. Each row compares
+our number with a peer measured in the same run (or with the issue's target):
+
+- ``steps_per_s``: physics substeps per second through ``Plant.step`` (zero input) vs a
+  bare ``mujoco.mj_step(nstep=...)`` loop on the same model (the wrapper's overhead;
+  the pneumatic plant's peer has no chamber dynamics).
+- ``realtime_factor``: simulated / wall time of a closed-loop ``rollout`` with the
+  plant's baseline controller vs the target (50x; 10x for the omni robot).
+- ``render_fps_320x240``: off-screen frames/s vs the target (200 frames/s);
+  ``render_fps_640x480`` vs the 320x240 rate.
+- ``batch_speedup_2v1``: wall time of the same batch on 1 vs 2 threads
+  (``open_loop_batch``, i.e. ``mujoco.rollout``) or 1 vs 2 worker processes
+  (``closed_loop_batch``, for the pneumatic plant's Python chamber dynamics), vs the
+  1.7x target.
+
+The ratio column is value / peer value: >= 1 means a target is met.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+import plants  # noqa: E402
+from controllers import make_controller  # noqa: E402
+from controllers.registry import BASELINES, scenario  # noqa: E402
+from plants.batch import closed_loop_batch, open_loop_batch  # noqa: E402
+from plants.rollout import rollout  # noqa: E402
+from plants.video import render_rate  # noqa: E402
+
+RTF_TARGET = {"omni": 10.0}
+
+
+def _best(fn: Callable[[], Any], repeats: int) -> float:
+    """Best wall time of ``repeats`` calls (s)."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def _row(name: str, value: float, unit: str, peer: str, peer_value: float) -> dict[str, Any]:
+    return {"name": name, "value": round(float(value), 4), "unit": unit, "peer": peer,
+            "peer_value": round(float(peer_value), 4)}
+
+
+def bench_plant(name: str, quick: bool) -> list[dict[str, Any]]:
+    """All rows for one plant."""
+    repeats = 2 if quick else 3
+    plant = plants.make(name)
+    rows = []
+
+    samples = max(1, int(round((0.5 if quick else 2.0) / plant.dt)))
+    u0 = np.zeros(plant.nu)
+
+    def wrapped() -> None:
+        plant.reset()
+        for _ in range(samples):
+            plant.step(u0)
+
+    def bare() -> None:
+        mujoco.mj_resetData(plant.model, plant.data)
+        for _ in range(samples):
+            mujoco.mj_step(plant.model, plant.data, nstep=plant.substeps)
+
+    substeps = samples * plant.substeps
+    rows.append(_row(f"{name}/steps_per_s", substeps / _best(wrapped, repeats), "steps/s",
+                     "bare mj_step loop", substeps / _best(bare, repeats)))
+
+    controller = make_controller("baseline", plant)
+    reference, x0 = scenario(plant)
+    duration = 2.0 if quick else 10.0
+    wall = _best(lambda: rollout(plant, controller, reference, duration, x0), repeats)
+    rows.append(_row(f"{name}/realtime_factor[{BASELINES[name]}]", duration / wall, "x",
+                     "target", RTF_TARGET.get(name, 50.0)))
+
+    plant.reset(x0)
+    frames = 30 if quick else 100
+    small = render_rate(plant, 320, 240, frames)
+    rows.append(_row(f"{name}/render_fps_320x240", small, "frames/s", "target", 200.0))
+    rows.append(_row(f"{name}/render_fps_640x480", render_rate(plant, 640, 480, frames),
+                     "frames/s", "320x240 rate", small))
+
+    rows.append(_batch_row(name, plant, quick))
+    return rows
+
+
+def _batch_row(name: str, plant: plants.Plant, quick: bool) -> dict[str, Any]:
+    rng = np.random.default_rng(0)
+    if plant.physics_selection() is not None:
+        batch, seconds = (16, 0.5) if quick else (64, 4.0)
+        nsample = max(1, int(round(seconds / plant.dt)))
+        x0 = np.tile(plant.default_state(), (batch, 1))
+        span = np.minimum(plant.u_max, 1.0) * 0.1
+        inputs = rng.uniform(-span, span, (batch, nsample, plant.nu))
+        open_loop_batch(plant, x0, inputs, nthread=2)  # warm the thread pool
+        one = _best(lambda: open_loop_batch(plant, x0, inputs, nthread=1), 2)
+        two = _best(lambda: open_loop_batch(plant, x0, inputs, nthread=2), 2)
+        label = "mujoco.rollout"
+    else:
+        _, x_default = scenario(plant)
+        x0s = [x_default] * (4 if quick else 8)
+        duration = 4.0 if quick else 10.0
+        one = _best(lambda: closed_loop_batch(name, "baseline", x0s, duration, workers=1,
+                                              progress=False), 1)
+        two = _best(lambda: closed_loop_batch(name, "baseline", x0s, duration, workers=2,
+                                              progress=False), 1)
+        label = "closed-loop processes"
+    return _row(f"{name}/batch_speedup_2v1[{label}]", one / two, "x", "target", 1.7)
+
+
+def run(quick: bool = False, names: list[str] | None = None) -> list[dict[str, Any]]:
+    rows = []
+    for name in names or plants.plant_names():
+        rows.extend(bench_plant(name, quick))
+    return rows
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    width = max(len(r["name"]) for r in rows)
+    lines = [f"{'benchmark':<{width}}  {'value':>12}  {'unit':<9} {'peer':<20} {'peer value':>12}"
+             f"  {'ratio':>7}"]
+    for r in rows:
+        ratio = r["value"] / r["peer_value"] if r["peer_value"] else float("nan")
+        lines.append(f"{r['name']:<{width}}  {r['value']:>12.1f}  {r['unit']:<9} "
+                     f"{r['peer']:<20} {r['peer_value']:>12.3f}  {ratio:>7.2f}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="shorter runs")
+    parser.add_argument("--json", action="store_true", help="print rows as JSON")
+    parser.add_argument("--plant", action="append", help="only these plants")
+    args = parser.parse_args(argv)
+    rows = run(args.quick, args.plant)
+    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+
+
+if __name__ == "__main__":
+    main()
