@@ -2,7 +2,7 @@
      CPU (Mesa llvmpipe) render time. -->
 <mujoco>
   <visual>
-    <quality shadowsize="0" offsamples="0"/>
+    <quality shadowsize="0" offsamples="0" numslices="16" numstacks="8"/>
     <global offwidth="1280" offheight="960"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6" specular="0.1 0.1 0.1"/>
     <rgba haze="0.15 0.25 0.35 1"/>

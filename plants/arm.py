@@ -77,8 +77,7 @@ class RehabArm(Plant):
         spec.body("link2").pos = [p.link1_length, 0.0, 0.0]
         spec.site("end_effector").pos = [p.link2_length, 0.0, 0.0]
 
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
+    def _setup(self) -> None:
         self._site = self._ids(mujoco.mjtObj.mjOBJ_SITE, ["end_effector"])[0]
         self._jacp = np.zeros((3, self.model.nv))
         self._rigid_body: RigidBodyModel | None = None

@@ -65,7 +65,10 @@ class Plant:
     Subclasses declare the class attributes below, a frozen ``Params`` dataclass of
     physical parameters, and implement :meth:`state`, :meth:`_write_state` and
     :meth:`output`; they may override :meth:`_edit_spec` (parameter overrides),
-    :meth:`_advance` (non-MuJoCo dynamics) and :meth:`_disturbance_qfrc`.
+    :meth:`_setup` (ids and constants of the compiled model), :meth:`_input_limits` and
+    :meth:`_apply_input` (inputs that are not MJCF actuators), :meth:`saturate` (other
+    input sets; it must accept a batch ``(..., nu)``), :meth:`_advance` (non-MuJoCo
+    dynamics) and :meth:`_disturbance_qfrc`.
 
     Parameters
     ----------
@@ -143,6 +146,7 @@ class Plant:
         self._qfrc = np.zeros(self.model.nv)
         self._w = np.zeros(self.nw)
         self._limits = self._input_limits()
+        self._setup()
         self.reset()
 
     # ----------------------------------------------------------------- construction
@@ -190,6 +194,9 @@ class Plant:
 
     def _edit_spec(self, spec: mujoco.MjSpec) -> None:
         """Apply ``self.params`` to the spec before compiling (override in subclasses)."""
+
+    def _setup(self) -> None:
+        """Once after compiling, before the first reset: look up ids, derive constants."""
 
     def actuator_names(self) -> tuple[str, ...]:
         """Names of the MJCF actuators driven by the input vector, in input order."""

@@ -75,17 +75,12 @@ class PlanarHelicopter(Plant):
         for name in ("pitch_torque", "roll_torque"):
             spec.actuator(name).ctrlrange = [-p.torque_limit, p.torque_limit]
 
-    def actuator_names(self) -> tuple[str, ...]:
-        return self.input_signal.names
-
     def _apply_input(self, u: np.ndarray) -> None:
         super()._apply_input(u)
         self.data.ctrl[self._thrust_id] = self.params.thrust
 
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
+    def _setup(self) -> None:
         self._thrust_id = self._ids(mujoco.mjtObj.mjOBJ_ACTUATOR, ["thrust"])[0]
-        self.data.ctrl[self._thrust_id] = self.params.thrust
 
     # named accessors
     def position(self) -> np.ndarray:
@@ -104,7 +99,7 @@ class PlanarHelicopter(Plant):
     def _write_state(self, x: np.ndarray) -> None:
         self.data.qpos[:] = x[_QPOS]
         self.data.qvel[:] = x[_QVEL]
-        self.data.ctrl[getattr(self, "_thrust_id", 0)] = self.params.thrust
+        self.data.ctrl[self._thrust_id] = self.params.thrust
 
     def output(self) -> np.ndarray:
         return self.state()

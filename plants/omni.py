@@ -1,13 +1,13 @@
 """Omnidirectional mobile robot with three omni-wheels at 120 degrees (SPEC §2 Example 2).
 
-The MJCF robot (``mjcf/omni.xml``) is a 10.09 kg chassis (yaw inertia 0.32 kg m^2, a 0.5 m
+The MJCF robot (``mjcf/omni.xml``) is a 10.2 kg chassis (yaw inertia 0.32 kg m^2, a 0.5 m
 disk) on slide x, slide y, slide z and a yaw hinge (no free joint, so ``qpos`` holds no
 quaternion and trajectories interpolate linearly). Three wheels of radius r = 0.05 m sit at
 L = 0.2 m from the yaw axis; wheel i drives along the body direction alpha_i = (120, 0, -120)
 deg and sits at body angle alpha_i + 90 deg. Each wheel carries 12 passive ellipsoid rollers
 on frictionless hinges (real bodies, not an anisotropic-friction trick); the wheel hinges carry
 viscous damping b and the motors. The base rests on the rollers under gravity (1 ms physics
-step, ``implicitfast``, stiff floor contact: static sinkage 0.03 mm).
+step, ``implicitfast``).
 
 Nominal model (derived, :attr:`OmniRobot.nominal`). With no slip, wheel i spins at
 ``w_i = (v . d_i(phi) - L phi') / r`` with ``d_i(phi) = [cos(phi + alpha_i), sin(phi + alpha_i)]``
@@ -30,26 +30,35 @@ constant, so there are no Coriolis terms: **the coupling coefficient of the docu
 All constants are read from the compiled model (:meth:`OmniRobot.constants`). With the default
 parameters (document's printed value in brackets):
 
-    1/(M_eff r)          1.7544  [1.7544]   (M_eff = 11.40 kg; 0.8772 = half of it)
-    3b/(2 M_eff r^2)     2.3684  [2.3684]   (b = 0.045 N m s/rad)
-    L/(I_eff r)          10.58   [1.4113]   (I_eff = 0.378 kg m^2)
-    3b L^2/(I_eff r^2)   5.71    [0.2602]
+    1/(M_eff r)          1.7540  [1.7544]   (M = 11.238 kg, M_eff = 11.402 kg; 0.8772 = half)
+    3b/(2 M_eff r^2)     0.2631  [2.3684]   (b = 0.005 N m s/rad; b = 0.045 gives 2.3679)
+    L/(I_eff r)          10.674  [1.4113]   (I = 0.3620, I_eff = 0.3747 kg m^2)
+    3b L^2/(I_eff r^2)   0.6405  [0.2602]   (5.764 with b = 0.045)
     coupling c           0       [0.5921 = 2.3684 / 4]
 
-The translational constants match the document. Its yaw constants would need a yaw inertia of
-2.83 kg m^2 for an 11.4 kg robot with L = 0.2 m (radius of gyration 0.5 m); in this model's
-structure its four constants together imply L = 0.068 m and a radius of gyration of 0.29 m.
-We keep a plausible 0.5 m disk robot. :func:`printed_model` gives the printed model.
+The input gain matches the document. Its yaw constants would need a yaw inertia of 2.83 kg m^2
+for an 11.4 kg robot with L = 0.2 m (radius of gyration 0.5 m); in this model's structure its
+four constants together imply L = 0.068 m and a radius of gyration of 0.29 m. We keep a
+plausible 0.5 m disk robot. The wheel damping is a gearbox's viscous friction (torque-driven
+motors, no back-EMF term): the document's 2.3684 (``wheel_damping=0.045``) decelerates a robot
+coasting at the Table 4 speeds (7 m/s) at 1.7 g, more than friction can transmit, so the wheels
+would skid from the first step. :func:`printed_model` gives the printed model.
 
-Traction: the friction limit per wheel is ``mu (M g / 3) r`` = 1.86 N m at ``mu = 1``
-(:meth:`OmniRobot.traction_limit`), far below the declared ``||u||_2 <= 20``: larger torques
-make the wheels slip (as a real robot's would) and the no-slip nominal model no longer holds.
+Contact: the floor has contact priority (its friction, condim 3 and ``solref = 0.004 1`` set
+every roller contact; static sinkage 0.12 mm), pyramidal cone, 3 no-slip iterations. Stiffer
+contacts (0.002) made the base hop off its rollers at 5-7 m/s (0.5-2 % slip); this choice keeps
+the wheels within 0.2-0.5 % of the no-slip speeds at 7 m/s and within 1 % under drive.
+
+Traction: the friction limit per wheel is ``mu (M g / 3) r`` = 1.84 N m at ``mu = 1``
+(:meth:`OmniRobot.traction_limit`), far below the declared ``||u||_2 <= 20``. Larger torques
+make the wheels slip (as a real robot's would) and the no-slip nominal model no longer holds;
+the free-spinning wheels then run up to ``u / b`` (thousands of rad/s at b = 0.005) and the
+roller contacts chatter (the base hops by up to 0.15 m at ``|u| ~ 20 N m``; 5 mm at b = 0.045).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import types
 
 import mujoco
@@ -245,9 +254,11 @@ class OmniRobot(Plant):
         if params.wheel_damping < 0:
             raise PlantError(f"{cls.name}: wheel_damping must be >= 0")
 
-    @functools.cached_property
-    def _kin(self) -> types.SimpleNamespace:
-        """Addresses and wheel geometry read from the compiled model (computed once)."""
+    def _setup(self) -> None:
+        self._kin = self._kinematics()
+
+    def _kinematics(self) -> types.SimpleNamespace:
+        """Addresses and wheel geometry read from the compiled model."""
         m = self.model
 
         def joint(name: str) -> int:
@@ -317,6 +328,7 @@ class OmniRobot(Plant):
         phi = x[4] + k.alpha
         lateral = -np.sin(phi) * x[1] + np.cos(phi) * x[3]  # v . n_i
         self.data.qvel[k.roller_dof] = lateral[:, None] / self._roller_lever()
+        self.data.qacc_warmstart[:] = 0.0
 
     def _roller_lever(self) -> np.ndarray:
         """Distance, shape (3, n_rollers), from each roller's axis to its floor contact.
@@ -333,7 +345,6 @@ class OmniRobot(Plant):
         a, rho = k.roller_semi_axis, k.roller_radius
         c, s = np.cos(theta), np.sin(theta)
         return rho**2 * c / np.sqrt((a * s) ** 2 + (rho * c) ** 2)
-        self.data.qacc_warmstart[:] = 0.0
 
     def output(self) -> np.ndarray:
         return self.state()
@@ -347,18 +358,17 @@ class OmniRobot(Plant):
     def saturate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Scale ``u`` onto the ball ``||u||_2 <= u_norm_max`` when outside it.
 
-        All flags are True when the input was scaled; a per-wheel ``ctrlrange`` narrower than
-        the ball clips further (and flags the clipped wheels).
+        ``u`` has shape ``(..., 3)`` (leading axes are a batch; the norm is per input
+        vector). All three flags are True where the input was scaled; a per-wheel
+        ``ctrlrange`` narrower than the ball clips further (and flags the clipped wheels).
         """
         u = np.asarray(u, dtype=float)
-        norm = float(np.linalg.norm(u))
-        if norm > self.u_norm_max:
-            applied = u * (self.u_norm_max / norm)
-            flags = np.ones(u.shape, dtype=bool)
-        else:
-            applied, flags = u.copy(), np.zeros(u.shape, dtype=bool)
-        clipped = np.clip(applied, self.u_min, self.u_max)
-        return clipped, flags | (clipped != applied)
+        norm = np.linalg.norm(u, axis=-1, keepdims=True)
+        outside = norm > self.u_norm_max
+        scale = np.where(outside, self.u_norm_max / np.where(outside, norm, 1.0), 1.0)
+        applied = u * scale
+        clipped = np.minimum(np.maximum(applied, self._limits[0]), self._limits[1])
+        return clipped, np.broadcast_to(outside, u.shape) | (clipped != applied)
 
     # ------------------------------------------------------------------ accessors
     def position(self) -> np.ndarray:

@@ -269,6 +269,9 @@ class PneumaticServo(Plant):
             spec.geom(geom).fromto = [r_bore + 0.01, 0, z, r_bore + 0.044, 0, z]
         spec.geom("mount").pos = [0, 0, -cap_z - 0.02]
         spec.geom("floor").pos = [0, 0, -cap_z - 0.0325]
+
+    def _setup(self) -> None:
+        p = self.params
         # derived constants of the chamber model (plain floats for the inner loop)
         self.area_1 = math.pi * p.bore**2 / 4.0
         self.area_rod = math.pi * p.rod_diameter**2 / 4.0

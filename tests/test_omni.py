@@ -32,7 +32,7 @@ def test_loads_with_declared_layout(plant):
     assert plant._kin.radius == pytest.approx(0.05)
     np.testing.assert_allclose(plant.u_max, 20.0)
     assert plant.u_norm_max == 20.0
-    assert abs(plant.height()) < 1e-4  # rests on its wheels (static sinkage only)
+    assert abs(plant.height()) < 3e-4  # rests on its wheels (static sinkage 0.12 mm)
 
 
 def test_deterministic():
@@ -72,6 +72,10 @@ def test_norm_saturation(plant):
     np.testing.assert_allclose(applied, [0.0, 20.0, 0.0])
     assert flags.all()
     np.testing.assert_allclose(plant.data.ctrl, [0.0, 20.0, 0.0])
+    batch = np.array([[30.0, 0.0, 0.0], [1.0, 2.0, 3.0]])[None]  # shape (1, 2, 3)
+    applied, flags = plant.saturate(batch)
+    np.testing.assert_allclose(applied, [[[20.0, 0.0, 0.0], [1.0, 2.0, 3.0]]])
+    np.testing.assert_array_equal(flags, [[[True] * 3, [False] * 3]])
     assert OmniRobot(u_norm_max=5.0).saturate(np.array([3.0, 4.0, 3.0]))[0] == pytest.approx(
         np.array([3.0, 4.0, 3.0]) * 5.0 / np.sqrt(34.0)
     )
@@ -182,16 +186,28 @@ def test_nominal_matches_mujoco(plant, x0, u, seconds, tol):
 
 
 def test_write_state_rolls_without_slip(plant):
+    """A Table 4-like state (7 m/s) starts rolling: wheels and rollers consistent at t = 0."""
     x0 = np.array([10.0, 5.0, 10.0, 5.0, 1.0, -0.5])
     plant.reset(x0)
     np.testing.assert_allclose(plant.state(), x0)
     np.testing.assert_allclose(plant.wheel_speeds(), plant.no_slip_wheel_speeds())
     assert abs(plant.height() - plant._kin.z_rest) < 1e-9
-    # no slip transient: after 20 ms the wheels still match the body velocity
-    x = run(plant, x0, [0.0, 0.0, 0.0], 0.02)
-    np.testing.assert_allclose(x[[1, 3]], x0[[1, 3]], rtol=0.01)
-    w, w_ns = plant.wheel_speeds(), plant.no_slip_wheel_speeds()
-    np.testing.assert_allclose(w, w_ns, atol=0.01 * np.abs(w_ns).max())
+    qadr = plant.model.jnt_qposadr[plant.model.dof_jntid[plant._kin.wheel_dof]]
+    start = plant.data.qpos[qadr].copy()
+    predicted = np.zeros(3)
+    xs = x0.copy()
+    for _ in range(25):  # 50 ms coasting
+        plant.step([0.0, 0.0, 0.0])
+        xs = plant.nominal.rk4(xs, np.zeros(3), plant.dt)
+        predicted += plant.no_slip_wheel_speeds() * plant.dt
+    x = plant.state()
+    # no slip transient: the body follows the nominal decay (|dv| ~ 0.1 m/s) to 3e-3 of v
+    np.testing.assert_allclose(x[[1, 3]], xs[[1, 3]], atol=3e-3 * np.hypot(5, 5))
+    assert abs(x[5] - xs[5]) < 0.02
+    # wheels turned as far as rolling requires (2 % at 7 m/s: roller-passage chatter, see
+    # the module docstring)
+    turned = plant.data.qpos[qadr] - start
+    np.testing.assert_allclose(turned, predicted, atol=0.02 * np.abs(predicted).max())
 
 
 def test_rolling_without_slip_under_drive(plant):
