@@ -52,6 +52,17 @@ def _best(fn: Callable[[], Any], repeats: int) -> float:
     return min(times)
 
 
+def _best_pair(one: Callable[[], Any], two: Callable[[], Any], repeats: int) -> tuple[float, float]:
+    """Best wall times of two alternatives, run interleaved (shared machine noise)."""
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(repeats):
+        for fn, out in zip((one, two), times, strict=True):
+            start = time.perf_counter()
+            fn()
+            out.append(time.perf_counter() - start)
+    return min(times[0]), min(times[1])
+
+
 def _row(name: str, value: float, unit: str, peer: str, peer_value: float) -> dict[str, Any]:
     return {"name": name, "value": round(float(value), 4), "unit": unit, "peer": peer,
             "peer_value": round(float(peer_value), 4)}
@@ -107,17 +118,20 @@ def _batch_row(name: str, plant: plants.Plant, quick: bool) -> dict[str, Any]:
         span = np.minimum(plant.u_max, 1.0) * 0.1
         inputs = rng.uniform(-span, span, (batch, nsample, plant.nu))
         open_loop_batch(plant, x0, inputs, nthread=2)  # warm the thread pool
-        one = _best(lambda: open_loop_batch(plant, x0, inputs, nthread=1), 2)
-        two = _best(lambda: open_loop_batch(plant, x0, inputs, nthread=2), 2)
+        one, two = _best_pair(lambda: open_loop_batch(plant, x0, inputs, nthread=1),
+                              lambda: open_loop_batch(plant, x0, inputs, nthread=2),
+                              2 if quick else 7)
         label = "mujoco.rollout"
     else:
         _, x_default = scenario(plant)
-        x0s = [x_default] * (4 if quick else 8)
-        duration = 4.0 if quick else 10.0
-        one = _best(lambda: closed_loop_batch(name, "baseline", x0s, duration, workers=1,
-                                              progress=False), 1)
-        two = _best(lambda: closed_loop_batch(name, "baseline", x0s, duration, workers=2,
-                                              progress=False), 1)
+        x0s = [x_default] * (4 if quick else 16)
+        duration = 4.0 if quick else 20.0
+
+        def run(workers: int) -> Callable[[], Any]:
+            return lambda: closed_loop_batch(name, "baseline", x0s, duration, workers=workers,
+                                             progress=False)
+
+        one, two = _best_pair(run(1), run(2), 1 if quick else 2)
         label = "closed-loop processes"
     return _row(f"{name}/batch_speedup_2v1[{label}]", one / two, "x", "target", 1.7)
 
