@@ -112,11 +112,12 @@ class Plant:
         **params: float,
     ) -> None:
         self.dt = float(self.default_dt if dt is None else dt)
-        self.substeps = int(self.default_substeps if substeps is None else substeps)
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise PlantError(f"{self.name}: dt must be a positive number of seconds, got {dt!r}")
-        if self.substeps < 1:
-            raise PlantError(f"{self.name}: substeps must be >= 1, got {substeps!r}")
+        substeps = self.default_substeps if substeps is None else substeps
+        if not (float(substeps) == int(substeps) >= 1):
+            raise PlantError(f"{self.name}: substeps must be an integer >= 1, got {substeps!r}")
+        self.substeps = int(substeps)
         self.params = self._make_params(params)
         self.mjcf_path = Path(mjcf_path) if mjcf_path is not None else mjcf.path(self.xml_file)
         self.spec = self._load_spec(self.mjcf_path)
@@ -127,9 +128,14 @@ class Plant:
             raise PlantError(f"{self.name}: cannot compile {self.mjcf_path}: {exc}") from exc
         self.model.opt.timestep = self.dt / self.substeps
         self.data = mujoco.MjData(self.model)
-        self.noise_std = np.broadcast_to(
-            np.asarray(noise_std, dtype=float), (len(self.output_signal),)
-        ).copy()
+        try:
+            self.noise_std = np.broadcast_to(
+                np.asarray(noise_std, dtype=float), (len(self.output_signal),)
+            ).copy()
+        except ValueError as exc:
+            raise PlantError(
+                f"{self.name}: noise_std must be a scalar or {len(self.output_signal)} values"
+            ) from exc
         if np.any(self.noise_std < 0) or not np.all(np.isfinite(self.noise_std)):
             raise PlantError(f"{self.name}: noise_std must be finite and >= 0")
         self._noisy = bool(np.any(self.noise_std > 0))

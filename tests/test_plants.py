@@ -100,5 +100,11 @@ def test_bad_sample_time_refused():
         plants.make("cartpole", dt=-0.01)
     with pytest.raises(PlantError, match="substeps"):
         plants.make("cartpole", substeps=0)
+    with pytest.raises(PlantError, match="substeps"):
+        plants.make("cartpole", substeps=2.5)
+    with pytest.raises(PlantError, match="noise_std"):
+        plants.make("cartpole", noise_std=[0.1, 0.2])
+    with pytest.raises(PlantError, match="noise_std"):
+        plants.make("cartpole", noise_std=-1.0)
     with pytest.raises(PlantError, match="mass"):
         plants.make("cartpole", pole_mass=-1.0)
