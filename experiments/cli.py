@@ -144,7 +144,11 @@ def cmd_demo(args: argparse.Namespace) -> None:
 def cmd_bench(args: argparse.Namespace) -> None:
     from bench.plants import main as bench_main
 
-    bench_main(["--quick"] * args.quick + ["--json"] * args.json)
+    unknown = sorted(set(args.plant or []) - set(plants.plant_names()))
+    if unknown:
+        raise UsageError(f"unknown plant(s) {', '.join(unknown)}")
+    plant_args = [a for name in args.plant or [] for a in ("--plant", name)]
+    bench_main(["--quick"] * args.quick + ["--json"] * args.json + plant_args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -191,6 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="speed benchmarks (table or --json)")
     p.add_argument("--quick", action="store_true")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--plant", action="append", help="only these plants")
     p.set_defaults(func=cmd_bench)
     return parser
 

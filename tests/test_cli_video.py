@@ -80,6 +80,21 @@ def test_run_and_video_commands(tmp_path, capsys):
     assert video.exists()
 
 
+def test_demo_and_bench_commands(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--quick", "--out", str(out)]) == 0
+    assert {"metrics.json", "trajectory.npz", "response.png", "cartpole.mp4"} <= {
+        p.name for p in out.iterdir()}
+    capsys.readouterr()
+    assert main(["bench", "--quick", "--json", "--plant", "cartpole"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {r["name"].split("/")[1].split("[")[0] for r in rows} == {
+        "steps_per_s", "realtime_factor", "render_fps_320x240", "render_fps_640x480",
+        "batch_speedup_2v1"}
+    assert all(set(r) == {"name", "value", "unit", "peer", "peer_value"} for r in rows)
+    assert main(["bench", "--plant", "teapot"]) == 2
+
+
 def test_video_is_valid_mp4_with_non_blank_frames(tmp_path):
     p = plants.make("cartpole")
     traj = rollout(p, make_controller("lqr", p), None, 2.0, [0, 0.3, 0, 0])
