@@ -14,7 +14,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from plants.base import Plant, Signal
+from plants.base import JointStatePlant, Signal
 from plants.errors import PlantError
 from plants.rigid_body import RigidBodyModel
 
@@ -34,7 +34,7 @@ class ArmParams:
     gravity: float = 9.81
 
 
-class RehabArm(Plant):
+class RehabArm(JointStatePlant):
     """2-link arm: state ``[q1, q2, q1', q2']``, inputs joint torques (N m).
 
     Outputs are the full state (joint encoders and their rates). The disturbance is the
@@ -97,16 +97,6 @@ class RehabArm(Plant):
         """MuJoCo's planar end-effector Jacobian ``J(q)`` (2 x 2) at the current state."""
         mujoco.mj_jacSite(self.model, self.data, self._jacp, None, self._site)
         return self._jacp[[0, 2]].copy()
-
-    def state(self) -> np.ndarray:
-        return np.concatenate([self.data.qpos, self.data.qvel])
-
-    def _write_state(self, x: np.ndarray) -> None:
-        self.data.qpos[:] = x[:2]
-        self.data.qvel[:] = x[2:]
-
-    def output(self) -> np.ndarray:
-        return self.state()
 
     @property
     def rigid_body(self) -> RigidBodyModel:

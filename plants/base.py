@@ -393,3 +393,24 @@ class Plant:
             "u_min": self.u_min.tolist(),
             "u_max": self.u_max.tolist(),
         }
+
+
+class JointStatePlant(Plant):
+    """A plant whose declared state is MuJoCo's ``[qpos, qvel]`` (reordered by
+    ``state_order`` when given) and whose outputs are the whole state."""
+
+    #: ``state = [qpos, qvel][state_order]``; ``None`` keeps MuJoCo's order
+    state_order: ClassVar[tuple[int, ...] | None] = None
+
+    def state(self) -> np.ndarray:
+        x = np.concatenate([self.data.qpos, self.data.qvel])
+        return x if self.state_order is None else x[list(self.state_order)]
+
+    def _write_state(self, x: np.ndarray) -> None:
+        full = np.empty(self.nx)
+        full[slice(None) if self.state_order is None else list(self.state_order)] = x
+        self.data.qpos[:] = full[: self.model.nq]
+        self.data.qvel[:] = full[self.model.nq :]
+
+    def output(self) -> np.ndarray:
+        return self.state()

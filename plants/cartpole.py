@@ -7,7 +7,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from plants.base import Plant, Signal
+from plants.base import JointStatePlant, Signal
 from plants.errors import PlantError
 from plants.nominal import ControlAffineModel
 
@@ -25,7 +25,7 @@ class CartPoleParams:
     gravity: float = 9.8
 
 
-class CartPole(Plant):
+class CartPole(JointStatePlant):
     """Cart-pole: state ``[x, theta, x', theta']``, input the cart force (N).
 
     ``theta`` is the pole angle from upright, positive towards +x. The outputs are the
@@ -67,16 +67,6 @@ class CartPole(Plant):
 
     def pole_angle(self) -> float:
         return float(self.data.qpos[1])
-
-    def state(self) -> np.ndarray:
-        return np.concatenate([self.data.qpos, self.data.qvel])
-
-    def _write_state(self, x: np.ndarray) -> None:
-        self.data.qpos[:] = x[:2]
-        self.data.qvel[:] = x[2:]
-
-    def output(self) -> np.ndarray:
-        return self.state()
 
     def energy(self) -> float:
         """Kinetic plus potential energy (J), from MuJoCo's energy computation."""

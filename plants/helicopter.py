@@ -14,12 +14,9 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from plants.base import Plant, Signal
+from plants.base import JointStatePlant, Signal
 from plants.errors import PlantError
 from plants.nominal import ControlAffineModel
-
-_QPOS = np.array([0, 2, 4, 6])  # state indices of x, y, theta, phi
-_QVEL = _QPOS + 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,7 +32,7 @@ class HelicopterParams:
     gravity: float = 9.8
 
 
-class PlanarHelicopter(Plant):
+class PlanarHelicopter(JointStatePlant):
     """Hovering helicopter free in x, y, pitch and roll; altitude held."""
 
     name = "helicopter"
@@ -51,6 +48,7 @@ class PlanarHelicopter(Plant):
         ("force_x", "force_y", "torque_pitch", "torque_roll"), ("N", "N", "N m", "N m")
     )
     disturbance_joints = ("x", "y", "pitch", "roll")
+    state_order = (0, 4, 1, 5, 2, 6, 3, 7)  # [qpos x y pitch roll, qvel ...] interleaved
     default_dt = 0.02
     default_substeps = 10
 
@@ -90,19 +88,9 @@ class PlanarHelicopter(Plant):
         """``[pitch, roll]`` (rad)."""
         return self.data.qpos[2:].copy()
 
-    def state(self) -> np.ndarray:
-        x = np.empty(8)
-        x[_QPOS] = self.data.qpos
-        x[_QVEL] = self.data.qvel
-        return x
-
     def _write_state(self, x: np.ndarray) -> None:
-        self.data.qpos[:] = x[_QPOS]
-        self.data.qvel[:] = x[_QVEL]
-        self.data.ctrl[self._thrust_id] = self.params.thrust
-
-    def output(self) -> np.ndarray:
-        return self.state()
+        super()._write_state(x)
+        self.data.ctrl[self._thrust_id] = self.params.thrust  # reset zeroed the controls
 
     @property
     def nominal(self) -> ControlAffineModel:

@@ -140,6 +140,23 @@ def valve_mass_flow(
     return sign * scale * C2 * _unchoked_shape(r)
 
 
+def _valve_pressure_step(
+    mass_flow: float, gain_in: float, gain_out: float, volume: float, source: float, p: float
+) -> float:
+    """Chamber pressure change over one substep from a valve's mass flow (kg/s).
+
+    ``gain_in = R T a_in h`` for inflow, ``gain_out = R T a_out h`` for outflow; the change
+    never carries the chamber past the ``source`` pressure its valve connects it to.
+    """
+    if mass_flow > 0.0:
+        dp = gain_in * mass_flow / volume
+        return dp if dp < source - p else source - p
+    if mass_flow < 0.0:
+        dp = gain_out * mass_flow / volume
+        return dp if dp > source - p else source - p
+    return 0.0
+
+
 @dataclasses.dataclass(frozen=True)
 class PneumaticParams:
     """Physical parameters (SI, pressures absolute). See the module docstring for the choices.
@@ -422,7 +439,7 @@ class PneumaticServo(Plant):
         model, data = self.model, self.data
         qpos, qvel, qfrc = data.qpos, data.qvel, data.qfrc_applied
         step = mujoco.mj_step
-        flow = valve_mass_flow
+        flow, valve_dp = valve_mass_flow, _valve_pressure_step
         h = float(model.opt.timestep)
         u = self._u
         area = abs(u) * p.valve_area_per_volt
@@ -453,24 +470,10 @@ class PneumaticServo(Plant):
             dp1 = -p1 * ah1 * v / vol1
             dp2 = p2 * ah2 * v / vol2
             if open_:
-                m1 = flow(src1, p1, area, cf, temp, rlin)
-                if m1 > 0.0:
-                    dq = rth_in * m1 / vol1
-                    gap = src1 - p1
-                    dp1 += dq if dq < gap else gap
-                elif m1 < 0.0:
-                    dq = rth_out * m1 / vol1
-                    gap = src1 - p1
-                    dp1 += dq if dq > gap else gap
-                m2 = flow(src2, p2, area, cf, temp, rlin)
-                if m2 > 0.0:
-                    dq = rth_in * m2 / vol2
-                    gap = src2 - p2
-                    dp2 += dq if dq < gap else gap
-                elif m2 < 0.0:
-                    dq = rth_out * m2 / vol2
-                    gap = src2 - p2
-                    dp2 += dq if dq > gap else gap
+                dp1 += valve_dp(flow(src1, p1, area, cf, temp, rlin), rth_in, rth_out, vol1,
+                                src1, p1)
+                dp2 += valve_dp(flow(src2, p2, area, cf, temp, rlin), rth_in, rth_out, vol2,
+                                src2, p2)
             p1 += dp1
             p2 += dp2
             if p1 < PRESSURE_FLOOR:
