@@ -1,4 +1,7 @@
-"""System identification: excitation signals, datasets, NNARX models, training, validation.
+"""System identification: excitation signals, datasets, NNARX models, training, validation."""
 
-Nothing is implemented here yet; the NNARX pipeline arrives with the pneumatic-servo study.
-"""
+from identification.dataset import Dataset
+from identification.errors import IdentificationError
+from identification.nnarx import Lags, NNARXModel, Scaling
+
+__all__ = ["Dataset", "IdentificationError", "Lags", "NNARXModel", "Scaling"]

@@ -1,0 +1,93 @@
+"""Input-output datasets for identification, with metadata and an open file format.
+
+File format (readable without this package): ``NAME.npz`` with arrays ``u`` (N,), ``y``
+(N,), ``time`` (N,) and ``metadata`` (a JSON string), and ``NAME.json`` with the same
+metadata (plant, parameters, sample time, excitation, seed, package versions). Both are
+written atomically (temporary file + rename).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from identification.errors import IdentificationError
+from plants.trajectory import atomic_write, package_versions, write_json
+
+
+@dataclasses.dataclass
+class Dataset:
+    """SISO input-output samples at a fixed sample time ``dt``.
+
+    Raises :class:`IdentificationError` for mismatched lengths, non-finite values or a
+    non-positive sample time.
+    """
+
+    u: np.ndarray
+    y: np.ndarray
+    dt: float
+    metadata: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.u = np.asarray(self.u, dtype=float).reshape(-1)
+        self.y = np.asarray(self.y, dtype=float).reshape(-1)
+        if self.u.shape != self.y.shape:
+            raise IdentificationError(
+                f"dataset u and y differ in length: {self.u.size} vs {self.y.size}")
+        for name in ("u", "y"):
+            bad = ~np.isfinite(getattr(self, name))
+            if bad.any():
+                raise IdentificationError(
+                    f"dataset {name} holds {int(bad.sum())} NaN/inf value(s), first at "
+                    f"sample {int(np.argmax(bad))}")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise IdentificationError(f"dataset dt must be > 0, got {self.dt!r}")
+
+    def __len__(self) -> int:
+        return self.u.size
+
+    @property
+    def time(self) -> np.ndarray:
+        return np.arange(len(self)) * self.dt
+
+    def require(self, samples: int, what: str = "this use") -> None:
+        """Raise unless the dataset holds at least ``samples`` samples."""
+        if len(self) < samples:
+            raise IdentificationError(
+                f"dataset has {len(self)} samples; {what} needs at least {samples}")
+
+    def split(self, fraction: float) -> tuple[Dataset, Dataset]:
+        """First ``fraction`` of the samples and the rest (contiguous, for time series)."""
+        if not 0 < fraction < 1:
+            raise IdentificationError(f"split fraction must lie in (0, 1), got {fraction}")
+        k = int(round(fraction * len(self)))
+        if k < 1 or k >= len(self):
+            raise IdentificationError("split leaves an empty part")
+        return (Dataset(self.u[:k], self.y[:k], self.dt, {**self.metadata, "part": "head"}),
+                Dataset(self.u[k:], self.y[k:], self.dt, {**self.metadata, "part": "tail"}))
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path).with_suffix(".npz")
+        meta = {**self.metadata, "dt": self.dt, "samples": len(self),
+                "versions": self.metadata.get("versions", package_versions())}
+        text = json.dumps(meta, sort_keys=True, default=str)
+        atomic_write(path, lambda f: np.savez_compressed(
+            f, u=self.u, y=self.y, time=self.time, metadata=np.array(text)))
+        write_json(path.with_suffix(".json"), meta)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Dataset:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no dataset file {path}")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                u, y, meta = z["u"], z["y"], json.loads(str(z["metadata"]))
+        except (KeyError, ValueError) as exc:
+            raise IdentificationError(f"{path} is not a dataset file: {exc}") from exc
+        return cls(u, y, float(meta["dt"]), meta)

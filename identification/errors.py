@@ -1,0 +1,5 @@
+"""Errors for bad identification input."""
+
+
+class IdentificationError(ValueError):
+    """Bad data, lags, scaling or model files (too short, NaN, mismatched shapes)."""
