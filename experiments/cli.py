@@ -112,6 +112,22 @@ def _trajectory_metrics(traj: Trajectory) -> dict[str, Any]:
     }
 
 
+def cmd_identify(args: argparse.Namespace) -> None:
+    from experiments.identify import identify
+    from identification.nnarx import Lags
+
+    lags = Lags.parse(args.lags)
+    sweep = tuple(int(v) for v in args.sweep.split(",")) if args.sweep else ()
+    if args.samples < 1 or args.hidden < 1 or args.restarts < 1:
+        raise UsageError("--samples, --hidden and --restarts must be >= 1")
+    with staged_output(args.out) as tmp:
+        result = identify(args.plant, tmp, samples=args.samples, hidden=args.hidden, lags=lags,
+                          restarts=args.restarts, seed=args.seed, sweep=sweep)
+    keys = ("one_step_nrmse", "k_step_nrmse", "simulation_nrmse")
+    print(json.dumps({k: result.metrics[k] for k in keys}, indent=2))
+    print(f"wrote {args.out}: model.npz, validation.json, datasets and figures")
+
+
 def cmd_video(args: argparse.Namespace) -> None:
     traj = Trajectory.load(args.trajectory)
     meta = traj.metadata["plant"]
@@ -170,6 +186,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=30.0)
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("identify", help="excite a plant, fit an NNARX model, validate it")
+    p.add_argument("plant")
+    p.add_argument("--samples", type=int, default=3000, help="per dataset (train, validation)")
+    p.add_argument("--hidden", type=int, default=12)
+    p.add_argument("--lags", default="4,4,1", help="n,m,d")
+    p.add_argument("--restarts", type=int, default=5)
+    p.add_argument("--sweep", help="hidden-unit counts to compare, e.g. 2,4,6,8,12,16")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_identify)
 
     p = sub.add_parser("video", help="render a saved trajectory to MP4")
     p.add_argument("trajectory")

@@ -180,10 +180,13 @@ class NNARXModel:
     def normalise(self, phi: np.ndarray) -> np.ndarray:
         return (np.asarray(phi, dtype=float) - self._mean) / self._std
 
+    def hidden(self, phi_n: np.ndarray) -> np.ndarray:
+        """Hidden-unit activations ``tanh(w1 [phi_n; 1])``, shape ``(..., hidden)``."""
+        return np.tanh(phi_n @ self.w1[:, :-1].T + self.w1[:, -1])
+
     def predict_normalised(self, phi_n: np.ndarray) -> np.ndarray:
         """Network output (normalised units) for normalised regressors ``(..., n + m)``."""
-        hidden = np.tanh(phi_n @ self.w1[:, :-1].T + self.w1[:, -1])
-        return hidden @ self.w2[:-1] + self.w2[-1]
+        return self.hidden(phi_n) @ self.w2[:-1] + self.w2[-1]
 
     def predict(self, phi: np.ndarray) -> np.ndarray:
         """One-step predictions (output units) for raw regressors ``(..., n + m)``."""
@@ -192,8 +195,7 @@ class NNARXModel:
 
     def regressor_jacobian(self, phi: np.ndarray) -> np.ndarray:
         """``d yhat / d phi`` in raw units, shape ``(..., n + m)``."""
-        phi_n = self.normalise(phi)
-        hidden = np.tanh(phi_n @ self.w1[:, :-1].T + self.w1[:, -1])
+        hidden = self.hidden(self.normalise(phi))
         dn = ((1.0 - hidden**2) * self.w2[:-1]) @ self.w1[:, :-1]
         return dn * self.scaling.y_std / self._std
 
@@ -205,7 +207,11 @@ class NNARXModel:
     # ------------------------------------------------------------------ checks & files
     def check_compatible(self, lags: Lags | None = None, plant: str | None = None,
                          dt: float | None = None) -> None:
-        """Refuse use with other lags, another plant or another sample time."""
+        """Refuse use with other lags, another plant or another sample time.
+
+        The plant and sample-time checks apply only when both sides know them (a model
+        without ``plant``/``dt`` metadata is not refused on those grounds).
+        """
         if lags is not None and lags != self.lags:
             raise IdentificationError(
                 f"model lags {self.lags.as_tuple()} do not match {lags.as_tuple()}")

@@ -1,0 +1,114 @@
+"""NNARX training speed: Levenberg-Marquardt (ours, numpy) vs torch L-BFGS and Adam.
+
+Run ``python -m bench.identification [--quick] [--json] [--data PATH.npz]``. The study's
+model, NNARX(4, 4, 1) with 12 hidden units (121 weights), is trained from the same seeded
+initial weights on 3000 samples by :func:`identification.training.train_lm` and by
+:func:`identification.training.train_torch` (float64, one thread, ``lbfgs`` and ``adam``),
+all on the same criterion ``PI`` (weight decay 1e-4). Rows, for each torch peer:
+
+- ``train_seconds``: wall time of the training call (best of the repeats);
+- ``criterion``: final ``PI`` (lower is better, so a ratio < 1 favours LM);
+- ``iterations``: LM accepted steps vs the peer's iterations.
+
+Without ``--data`` the data come from a synthetic second-order nonlinear system
+(Narendra & Parthasarathy 1990, example 2:
+``y(t) = y(t-1) y(t-2) (y(t-1) + 2.5) / (1 + y(t-1)^2 + y(t-2)^2) + u(t-1)``) driven by
+random steps with output noise. Both sides run on one thread (``OPENBLAS_NUM_THREADS=1``
+unless set, torch ``threads=1``): on a shared 2-core machine a second BLAS thread made
+the LM iterations up to 25x slower. ``--quick`` caps the iterations (LM and L-BFGS 100,
+Adam 1000) and times one repeat.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from identification.dataset import Dataset  # noqa: E402
+from identification.nnarx import Lags, NNARXModel, Scaling  # noqa: E402
+from identification.training import TrainingResult, train_lm, train_torch  # noqa: E402
+
+LAGS, HIDDEN, SAMPLES = Lags(4, 4, 1), 12, 3000
+
+
+def synthetic_data(samples: int = SAMPLES, noise: float = 0.02, seed: int = 0) -> Dataset:
+    """Narendra's second-order nonlinear system (module docstring), random-step input."""
+    rng = np.random.default_rng(seed)
+    hold = rng.integers(1, 8, samples)
+    u = np.repeat(rng.uniform(-1.5, 1.5, samples), hold)[:samples]
+    y = np.zeros(samples)
+    for t in range(2, samples):
+        y[t] = (y[t - 1] * y[t - 2] * (y[t - 1] + 2.5) / (1 + y[t - 1] ** 2 + y[t - 2] ** 2)
+                + u[t - 1])
+    y += noise * rng.standard_normal(samples)
+    return Dataset(u, y, 1.0, {"plant": "narendra2", "excitation": "random steps",
+                                "noise_std": noise, "seed": seed})
+
+
+def _trainers(quick: bool) -> dict[str, Any]:
+    cap = {"max_iter": 100} if quick else {}
+    adam = {"max_iter": 1000} if quick else {}
+    return {"lm": lambda m, d: train_lm(m, d, **cap),
+            "torch lbfgs": lambda m, d: train_torch(m, d, optimiser="lbfgs", **cap),
+            "torch adam": lambda m, d: train_torch(m, d, optimiser="adam", **adam)}
+
+
+def _best_run(train: Any, model: NNARXModel, data: Dataset, repeats: int) -> TrainingResult:
+    """The run with the shortest training time (the trainers are deterministic)."""
+    return min((train(model, data) for _ in range(repeats)), key=lambda r: r.seconds)
+
+
+def _row(name: str, value: float, unit: str, peer: str, peer_value: float) -> dict[str, Any]:
+    return {"name": name, "value": float(f"{value:.6g}"), "unit": unit, "peer": peer,
+            "peer_value": float(f"{peer_value:.6g}")}
+
+
+def run(quick: bool = False, data: Dataset | None = None, seed: int = 0) -> list[dict[str, Any]]:
+    """Bench rows (module docstring)."""
+    data = data or synthetic_data(seed=seed)
+    model = NNARXModel.initial(LAGS, HIDDEN, Scaling.fit(data.y, data.u), seed,
+                               {"plant": data.metadata.get("plant"), "dt": data.dt})
+    repeats = 1 if quick else 3
+    train_torch(model, data, max_iter=2)  # torch's one-off start-up (about 1 s) is not timed
+    results = {name: _best_run(train, model, data, repeats)
+               for name, train in _trainers(quick).items()}
+    ours = results.pop("lm")
+    rows = []
+    for peer, result in results.items():
+        rows += [_row("nnarx121/train_seconds", ours.seconds, "s", peer, result.seconds),
+                 _row("nnarx121/criterion", ours.criterion, "PI", peer, result.criterion),
+                 _row("nnarx121/iterations", ours.iterations, "it", peer, result.iterations)]
+    return rows
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """Rows as a text table; ratio = value / peer value."""
+    width = max(len(r["name"]) for r in rows)
+    lines = [f"{'benchmark':<{width}}  {'LM':>11}  {'unit':<4}  {'peer':<12} {'peer value':>11}"
+             f"  {'ratio':>7}"]
+    for r in rows:
+        ratio = r["value"] / r["peer_value"] if r["peer_value"] else float("nan")
+        lines.append(f"{r['name']:<{width}}  {r['value']:>11.4g}  {r['unit']:<4}  "
+                     f"{r['peer']:<12} {r['peer_value']:>11.4g}  {ratio:>7.3f}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="capped iterations, one repeat")
+    parser.add_argument("--json", action="store_true", help="print rows as JSON")
+    parser.add_argument("--data", type=Path, help="a Dataset .npz instead of synthetic data")
+    args = parser.parse_args(argv)
+    rows = run(args.quick, Dataset.load(args.data) if args.data else None)
+    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,112 @@
+"""The identification pipeline: excite the plant, fit an NNARX network, validate it.
+
+Used by ``plantlab identify`` and by the ``pneumatic-nngpc`` experiment. Writes into the
+output folder: ``train.npz``/``validation_data.npz`` (datasets), ``model.npz`` (the
+network), ``validation.json`` (metrics), ``training_data.png`` (like the study's Fig. 2),
+``validation.png`` and, with ``sweep``, ``hidden_sweep.json``/``hidden_sweep.png``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+import plants  # noqa: E402
+from identification.collect import collect  # noqa: E402
+from identification.dataset import Dataset  # noqa: E402
+from identification.errors import IdentificationError  # noqa: E402
+from identification.nnarx import Lags, NNARXModel  # noqa: E402
+from identification.structure import best_hidden, hidden_sweep, plot_sweep  # noqa: E402
+from identification.training import fit_nnarx  # noqa: E402
+from identification.validation import plot_validation, validate  # noqa: E402
+from plants.trajectory import atomic_write, write_json  # noqa: E402
+
+#: the study's model orders NNARX(4, 4, 1)
+STUDY_LAGS = Lags(4, 4, 1)
+#: plants the SISO NNARX pipeline applies to
+IDENTIFIABLE = ("pneumatic",)
+
+
+@dataclasses.dataclass(frozen=True)
+class Identified:
+    """What :func:`identify` produced."""
+
+    model: NNARXModel
+    train: Dataset
+    validation: Dataset
+    metrics: dict[str, Any]
+
+
+def identify(
+    plant_name: str,
+    out: Path,
+    samples: int = 3000,
+    hidden: int = 12,
+    lags: Lags = STUDY_LAGS,
+    restarts: int = 5,
+    seed: int = 0,
+    sweep: tuple[int, ...] = (),
+    progress: bool = True,
+) -> Identified:
+    """Collect training and validation data (``samples`` each), train, validate, write.
+
+    Raises
+    ------
+    IdentificationError
+        For a plant the SISO pipeline does not apply to, or too few samples for the lags.
+    """
+    if plant_name not in IDENTIFIABLE:
+        raise IdentificationError(
+            f"identify supports {', '.join(IDENTIFIABLE)}; {plant_name!r} is not a SISO plant")
+    min_samples = 10 * (lags.max_lag + lags.n_regressors + 1)
+    if samples < min_samples:
+        raise IdentificationError(
+            f"{samples} samples are too few for lags {lags.as_tuple()}: use >= {min_samples}")
+    plant = plants.make(plant_name)
+    train = collect(plant, samples, seed=seed, progress=progress)
+    val = collect(plant, samples, seed=seed + 1, progress=progress)
+    train.save(out / "train.npz")
+    val.save(out / "validation_data.npz")
+    plot_training_data(train, out / "training_data.png")
+    result = fit_nnarx(train, lags, hidden, restarts=restarts, seed=seed, progress=progress)
+    model = result.model
+    model.save(out / "model.npz")
+    metrics = validate(model, val, k=10)
+    metrics.update({"hidden": hidden, "lags": list(lags.as_tuple()), "n_weights": model.n_weights,
+                    "training_seconds": result.seconds, "training_iterations": result.iterations,
+                    "training_stop": result.stop_reason, "collected_samples": samples,
+                    "seed": seed})
+    plot_validation(model, val, out / "validation.png")
+    if sweep:
+        rows = hidden_sweep(train, val, lags, hidden_units=sweep, restarts=max(1, restarts // 2),
+                            seed=seed, progress=progress)
+        write_json(out / "hidden_sweep.json", {"rows": rows, "best": best_hidden(rows)})
+        plot_sweep(rows, out / "hidden_sweep.png")
+        metrics["hidden_sweep_best"] = best_hidden(rows)
+    write_json(out / "validation.json", metrics)
+    return Identified(model, train, val, metrics)
+
+
+def plot_training_data(data: Dataset, path: Path) -> Path:
+    """Input and output of a dataset (the study's Fig. 2), PNG written atomically."""
+    fig, (ax_u, ax_y) = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    ax_u.step(data.time, data.u, where="post", lw=0.7)
+    ax_u.set_ylabel(f"{data.metadata.get('input', 'u')}")
+    ax_y.plot(data.time, data.y, lw=0.9)
+    ax_y.set_ylabel(f"{data.metadata.get('output', 'y')}")
+    ax_y.set_xlabel("time (s)")
+    for ax in (ax_u, ax_y):
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"training data: {data.metadata.get('plant', '')}, {len(data)} samples at "
+                 f"{data.dt} s")
+    fig.tight_layout()
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
+    plt.close(fig)
+    return path
+

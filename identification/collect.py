@@ -1,0 +1,86 @@
+"""Collecting identification data from a plant.
+
+An integrating plant (the pneumatic servo drifts to a stop within 20-120 s under any
+zero-mean open-loop input) cannot be excited open loop for 300 s. Data are therefore
+collected under a weak stabilising proportional feedback towards random set-point levels
+with the excitation added to its output (SPEC §1; the same idea as the study's Fig. 2):
+
+``u(t) = sat(kp (level(t) - y(t)) + e(t))``
+
+The recorded input is the input actually applied, so the data describe the plant, not the
+loop; the feedback only keeps the output inside the operating range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from identification.dataset import Dataset
+from identification.errors import IdentificationError
+from identification.excitation import burst_excitation
+from plants.base import Plant
+from plants.trajectory import package_versions
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectionSettings:
+    """How :func:`collect` excites the plant (output units of the plant's first output).
+
+    ``level_range`` should cover the operating range (the pneumatic stroke -0.245..0.245 m
+    minus a margin), ``kp`` is the stabilising gain (input units per output unit),
+    ``amplitude`` the peak excitation added to the input.
+    """
+
+    level_range: tuple[float, float] = (-0.2, 0.2)
+    kp: float = 15.0
+    amplitude: float = 2.5
+    burst_s: tuple[float, float] = (3.0, 9.0)
+    settle_s: tuple[float, float] = (1.5, 5.0)
+    switch_s: tuple[float, float] = (0.1, 0.6)
+
+
+def collect(
+    plant: Plant,
+    samples: int,
+    settings: CollectionSettings | None = None,
+    seed: int = 0,
+    progress: bool = False,
+) -> Dataset:
+    """Excite ``plant`` for ``samples`` samples and return the input-output dataset.
+
+    Raises
+    ------
+    IdentificationError
+        If the plant is not single-input or ``samples`` is too small to be useful (< 10).
+    """
+    settings = settings or CollectionSettings()
+    if plant.nu != 1:
+        raise IdentificationError(f"{plant.name} has {plant.nu} inputs; collect is SISO")
+    if samples < 10:
+        raise IdentificationError(f"collect needs at least 10 samples, got {samples}")
+    signal = burst_excitation(samples, plant.dt, settings.level_range, settings.amplitude,
+                              settings.burst_s, settings.settle_s, settings.switch_s, seed)
+    u = np.empty(samples)
+    y = np.empty(samples)
+    y_now = plant.reset()[0]
+    for k in tqdm(range(samples), disable=not progress, desc=f"excite {plant.name}",
+                  unit="sample"):
+        y[k] = y_now
+        command = settings.kp * (signal.levels[k] - y_now) + signal.excitation[k]
+        y_next, applied, _ = plant.step([command])
+        u[k] = applied[0]
+        y_now = y_next[0]
+    meta: dict[str, Any] = {
+        "plant": plant.name,
+        "plant_description": plant.describe(),
+        "seed": seed,
+        "excitation": {"kind": "burst", **dataclasses.asdict(settings)},
+        "input": plant.input_signal.names[0],
+        "output": plant.output_signal.names[0],
+        "versions": package_versions(),
+    }
+    return Dataset(u, y, plant.dt, meta)

@@ -1,0 +1,204 @@
+"""Model structure selection: hidden-unit sweeps and Lipschitz-quotient lag orders.
+
+- :func:`hidden_sweep` trains one model per hidden-unit count and compares one-step NRMSE
+  on training and test data; :func:`best_hidden` takes the minimum test error (how the
+  study chose its 12 units).
+- :func:`lipschitz_orders` computes He & Asada's (1993) order index for each candidate
+  ``(n, m)`` from input-output data alone, before any network is trained.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from tqdm.auto import tqdm  # noqa: E402
+
+from identification.dataset import Dataset  # noqa: E402
+from identification.errors import IdentificationError  # noqa: E402
+from identification.nnarx import Lags  # noqa: E402
+from identification.training import fit_nnarx  # noqa: E402
+from identification.validation import nrmse, one_step  # noqa: E402
+from plants.trajectory import atomic_write  # noqa: E402
+
+
+# ---------------------------------------------------------------------- hidden units
+def hidden_sweep(train: Dataset, test: Dataset, lags: Lags,
+                 hidden_units: Sequence[int] = (2, 4, 6, 8, 10, 12, 14, 16), *,
+                 restarts: int = 3, seed: int = 0, method: str = "lm", progress: bool = True,
+                 **kw: Any) -> list[dict[str, Any]]:
+    """Train an NNARX model for each hidden-unit count; one-step NRMSE on train and test.
+
+    Each count is fitted by :func:`identification.training.fit_nnarx` (``restarts`` seeded
+    restarts from ``seed``, best training criterion; ``**kw`` go to the trainer).
+
+    Returns
+    -------
+    list of dict
+        One row per count: ``hidden``, ``n_weights``, ``criterion`` (training ``PI``),
+        ``train_nrmse``, ``test_nrmse`` (one-step, on ``test``).
+    """
+    if not hidden_units:
+        raise IdentificationError("hidden_sweep needs at least one hidden-unit count")
+    rows = []
+    for hidden in tqdm(hidden_units, disable=not progress, desc="hidden units"):
+        result = fit_nnarx(train, lags, hidden, restarts=restarts, seed=seed, method=method,
+                           **kw)
+        model = result.model
+        rows.append({"hidden": int(hidden), "n_weights": model.n_weights,
+                     "criterion": result.criterion,
+                     "train_nrmse": nrmse(train.y[lags.max_lag:], one_step(model, train)),
+                     "test_nrmse": nrmse(test.y[lags.max_lag:], one_step(model, test))})
+    return rows
+
+
+def best_hidden(rows: Sequence[dict[str, Any]]) -> int:
+    """Hidden-unit count of the row with the lowest ``test_nrmse`` (first on ties)."""
+    if not rows:
+        raise IdentificationError("no sweep rows to choose from")
+    return int(min(rows, key=lambda r: r["test_nrmse"])["hidden"])
+
+
+def plot_sweep(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
+    """PNG of train and test one-step NRMSE against hidden units (atomic); returns the path."""
+    if not rows:
+        raise IdentificationError("no sweep rows to plot")
+    hidden = [r["hidden"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for key, label in (("train_nrmse", "training"), ("test_nrmse", "test")):
+        ax.plot(hidden, [r[key] for r in rows], "o-", label=label)
+    ax.axvline(best_hidden(rows), ls="--", color="gray", lw=0.8, label="minimum test error")
+    ax.set_xlabel("hidden units")
+    ax.set_ylabel("one-step NRMSE")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------------- Lipschitz quotients
+@dataclasses.dataclass(frozen=True)
+class LipschitzTable:
+    """He & Asada order indices ``index[i, j]`` for ``n = n_values[i]``, ``m = m_values[j]``.
+
+    How to read it: with too few lags, two regressors close together can have very
+    different next outputs (the missing lag differs), so the largest quotients, hence the
+    index, are large. The index falls sharply each time a needed lag is added and only
+    slowly (roughly flat, or by the ``sqrt(n + m)`` factor) once the regressor holds every
+    lag the system needs: the right order is where the sharp decrease stops, see
+    :meth:`ratios` and :meth:`suggest`. Noise blurs the knee (quotients of nearby noisy
+    points grow with the order), so read the table, not only the suggestion.
+    """
+
+    n_values: np.ndarray
+    m_values: np.ndarray
+    index: np.ndarray
+    points: int
+    p: int
+
+    def ratios(self) -> np.ndarray:
+        """``index[n, m] / index[n + 1, m + 1]`` (the drop from adding one lag of each)."""
+        return self.index[:-1, :-1] / self.index[1:, 1:]
+
+    def suggest(self, drop: float = 2.0) -> tuple[int, int]:
+        """Smallest ``(n, m)`` (by ``n + m``, then ``n``) after which no lag helps much.
+
+        The first order from which adding one more output lag or one more input lag lowers
+        the index by less than a factor ``drop``; the largest order if none qualifies.
+        """
+        index = self.index
+        n_count, m_count = index.shape
+        for total in range(2, n_count + m_count + 1):
+            for i in range(n_count):
+                j = total - 2 - i
+                if not 0 <= j < m_count:
+                    continue
+                more_n = index[min(i + 1, n_count - 1), j]
+                more_m = index[i, min(j + 1, m_count - 1)]
+                if index[i, j] < drop * min(more_n, more_m):
+                    return int(self.n_values[i]), int(self.m_values[j])
+        return int(self.n_values[-1]), int(self.m_values[-1])
+
+    def format(self) -> str:
+        """The table as text (rows n, columns m)."""
+        head = "n \\ m " + "".join(f"{m:>10d}" for m in self.m_values)
+        lines = [head] + [f"{n:>5d} " + "".join(f"{v:>10.3g}" for v in row)
+                          for n, row in zip(self.n_values, self.index, strict=True)]
+        return "\n".join(lines)
+
+
+def lipschitz_orders(y: np.ndarray, u: np.ndarray, max_n: int = 6, max_m: int = 6,
+                     d: int = 1, p: int | None = None, max_points: int = 1000,
+                     seed: int = 0) -> LipschitzTable:
+    """He & Asada (1993) Lipschitz-quotient order indices for ``n = 1..max_n, m = 1..max_m``.
+
+    For a candidate ``(n, m)`` with regressors ``phi(t) = [y(t-1)..y(t-n), u(t-d)..
+    u(t-d-m+1)]`` the quotients are ``q_ij = |y_i - y_j| / |phi_i - phi_j|`` over all pairs
+    of samples, and the index is ``sqrt(n + m)`` times the geometric mean of the ``p``
+    largest quotients. ``y`` and ``u`` are standardised first (distances mix them); the
+    same target samples (those with every candidate lag available; at most ``max_points``,
+    drawn with ``seed``) serve every candidate; pairs with identical regressors are skipped.
+    How to read the result: :class:`LipschitzTable`.
+
+    Parameters
+    ----------
+    y, u : ndarray, shape (N,)
+    max_n, max_m : int
+        Largest output and input lag counts tried.
+    d : int
+        Input delay.
+    p : int, optional
+        Number of largest quotients; default ``max(1, round(0.02 * points))`` (the paper
+        suggests ``p`` of 1-2% of the samples).
+    max_points, seed : int
+        Subsampling of the target samples (the cost grows with its square).
+
+    Returns
+    -------
+    LipschitzTable
+    """
+    if int(max_n) != max_n or max_n < 1:
+        raise IdentificationError(f"max_n must be an integer >= 1, got {max_n!r}")
+    lags = Lags(max_n, max_m, d)
+    y = np.asarray(y, dtype=float).reshape(-1)
+    u = np.asarray(u, dtype=float).reshape(-1)
+    phi, target = lags.regressors(_standardise(y), _standardise(u))
+    rng = np.random.default_rng(seed)
+    if target.size > max_points:
+        keep = np.sort(rng.choice(target.size, max_points, replace=False))
+        phi, target = phi[keep], target[keep]
+    if target.size < 3:
+        raise IdentificationError(f"{target.size} samples are too few for Lipschitz quotients")
+    p = max(1, round(0.02 * target.size)) if p is None else int(p)
+    i, j = np.triu_indices(target.size, k=1)
+    if not 1 <= p <= i.size:
+        raise IdentificationError(f"p must lie in 1..{i.size}, got {p}")
+    dy = np.abs(target[i] - target[j])
+    sq = (phi[i] - phi[j]) ** 2  # (pairs, max_n + max_m)
+    y_part = np.cumsum(sq[:, :max_n], axis=1)
+    u_part = np.cumsum(sq[:, max_n:], axis=1)
+    index = np.empty((max_n, max_m))
+    for a in range(max_n):
+        for b in range(max_m):
+            dist = np.sqrt(y_part[:, a] + u_part[:, b])
+            q = dy[dist > 0] / dist[dist > 0]
+            top = np.partition(q, q.size - p)[q.size - p:]
+            index[a, b] = np.sqrt(a + b + 2) * np.exp(np.mean(np.log(np.maximum(top, 1e-300))))
+    return LipschitzTable(np.arange(1, max_n + 1), np.arange(1, max_m + 1), index,
+                          int(target.size), p)
+
+
+def _standardise(x: np.ndarray) -> np.ndarray:
+    std = float(np.std(x))
+    return (x - x.mean()) / (std if std > 0 else 1.0)
