@@ -18,13 +18,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import plants  # noqa: E402
-from identification.collect import collect  # noqa: E402
+from identification.collect import collect, loop_simulation  # noqa: E402
 from identification.dataset import Dataset  # noqa: E402
 from identification.errors import IdentificationError  # noqa: E402
 from identification.nnarx import Lags, NNARXModel  # noqa: E402
 from identification.structure import best_hidden, hidden_sweep, plot_sweep  # noqa: E402
 from identification.training import fit_nnarx  # noqa: E402
-from identification.validation import plot_validation, validate  # noqa: E402
+from identification.validation import nrmse, plot_validation, validate  # noqa: E402
 from plants.trajectory import atomic_write, write_json  # noqa: E402
 
 #: the study's model orders NNARX(4, 4, 1)
@@ -78,6 +78,8 @@ def identify(
     model = result.model
     model.save(out / "model.npz")
     metrics = validate(model, val, k=10)
+    k0 = lags.max_lag
+    metrics["loop_simulation_nrmse"] = nrmse(val.y[k0:], loop_simulation(model, val)[k0:])
     metrics.update({"hidden": hidden, "lags": list(lags.as_tuple()), "n_weights": model.n_weights,
                     "training_seconds": result.seconds, "training_iterations": result.iterations,
                     "training_stop": result.stop_reason, "collected_samples": samples,

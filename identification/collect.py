@@ -21,7 +21,8 @@ from tqdm.auto import tqdm
 
 from identification.dataset import Dataset
 from identification.errors import IdentificationError
-from identification.excitation import burst_excitation
+from identification.excitation import BurstExcitation, burst_excitation
+from identification.nnarx import NNARXModel
 from plants.base import Plant
 from plants.trajectory import package_versions
 
@@ -62,8 +63,7 @@ def collect(
         raise IdentificationError(f"{plant.name} has {plant.nu} inputs; collect is SISO")
     if samples < 10:
         raise IdentificationError(f"collect needs at least 10 samples, got {samples}")
-    signal = burst_excitation(samples, plant.dt, settings.level_range, settings.amplitude,
-                              settings.burst_s, settings.settle_s, settings.switch_s, seed)
+    signal = _signal(samples, plant.dt, settings, seed)
     u = np.empty(samples)
     y = np.empty(samples)
     y_now = plant.reset()[0]
@@ -79,8 +79,42 @@ def collect(
         "plant_description": plant.describe(),
         "seed": seed,
         "excitation": {"kind": "burst", **dataclasses.asdict(settings)},
+        "u_limits": [float(plant.u_min[0]), float(plant.u_max[0])],
         "input": plant.input_signal.names[0],
         "output": plant.output_signal.names[0],
         "versions": package_versions(),
     }
     return Dataset(u, y, plant.dt, meta)
+
+
+def _signal(samples: int, dt: float, settings: CollectionSettings, seed: int) -> BurstExcitation:
+    return burst_excitation(samples, dt, settings.level_range, settings.amplitude,
+                            settings.burst_s, settings.settle_s, settings.switch_s, seed)
+
+
+def loop_simulation(model: NNARXModel, data: Dataset) -> np.ndarray:
+    """Simulate ``model`` inside the feedback loop that collected ``data``.
+
+    Free-run simulation of an integrating plant's model drifts whatever its accuracy
+    (SPEC §1); run inside the same stabilising loop (same levels, excitation, gain and
+    input limits, regenerated from the dataset's metadata) the model's output is comparable
+    with the measured one. Returns the simulated output for every sample.
+    """
+    try:
+        exc = dict(data.metadata["excitation"])
+        seed, (u_lo, u_hi) = data.metadata["seed"], data.metadata["u_limits"]
+    except KeyError as exc_err:
+        raise IdentificationError(f"dataset was not recorded by collect(): {exc_err}") from exc_err
+    exc.pop("kind", None)
+    settings = CollectionSettings(**{k: tuple(v) if isinstance(v, list) else v
+                                     for k, v in exc.items()})
+    signal = _signal(len(data), data.dt, settings, seed)
+    lags = model.lags
+    y = data.y.copy()
+    u = data.u.copy()
+    k0 = lags.max_lag
+    u_slots = lags.d + np.arange(lags.m)
+    for t in range(k0, len(data)):
+        y[t] = model.predict(np.r_[y[t - lags.n:t][::-1], u[t - u_slots]])
+        u[t] = np.clip(settings.kp * (signal.levels[t] - y[t]) + signal.excitation[t], u_lo, u_hi)
+    return y

@@ -63,3 +63,20 @@ def test_collect_refuses_bad_requests():
     with pytest.raises(IdentificationError):
         burst_excitation(100, 0.1, (0.2, -0.2), 1.0)
     assert CollectionSettings().level_range == (-0.2, 0.2)
+
+
+def test_loop_simulation_is_meaningful_where_free_run_is_not():
+    from identification.collect import loop_simulation
+    from identification.nnarx import Lags
+    from identification.training import fit_nnarx
+    from identification.validation import nrmse, simulate
+
+    train = collect(plants.make("pneumatic"), 1200, seed=0)
+    val = collect(plants.make("pneumatic"), 1200, seed=1)
+    model = fit_nnarx(train, Lags(4, 4, 1), 6, restarts=1, seed=0).model
+    k0 = model.lags.max_lag
+    in_loop = nrmse(val.y[k0:], loop_simulation(model, val)[k0:])
+    free_run = nrmse(val.y[k0:], simulate(model, val))
+    assert in_loop < 0.1 < free_run
+    with pytest.raises(IdentificationError, match="collect"):
+        loop_simulation(model, Dataset(val.u, val.y, val.dt))
