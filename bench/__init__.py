@@ -1,1 +1,34 @@
-"""Speed and scale benchmarks (tables and --json)."""
+"""Speed and scale benchmarks (tables and --json), each beside a peer.
+
+Suites: ``plants`` (:mod:`bench.plants`), ``identification`` (:mod:`bench.identification`),
+``nngpc`` (:mod:`bench.nngpc`). ``plantlab bench`` runs them all.
+"""
+
+from __future__ import annotations
+
+import json
+
+
+def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
+               plants: list[str] | None = None) -> list[dict]:
+    """Run the named suites; print one table each (or all rows as one JSON list)."""
+    from bench import common, identification, nngpc
+    from bench import plants as plant_bench
+
+    rows: list[dict] = []
+    for suite in suites:
+        if suite == "plants":
+            part = plant_bench.run(quick, plants)
+        elif suite == "identification":
+            part = identification.run(quick)
+        elif suite == "nngpc":
+            table, loop_ms, _ = nngpc.run(quick)
+            part = nngpc.rows(table, loop_ms)
+        else:
+            raise ValueError(f"unknown benchmark suite {suite!r}")
+        rows.extend(part)
+        if not as_json:
+            print(f"== {suite} ==\n{common.format_table(part)}\n", flush=True)
+    if as_json:
+        print(json.dumps(rows, indent=2))
+    return rows

@@ -10,7 +10,9 @@ all on the same criterion ``PI`` (weight decay 1e-4). Rows, for each torch peer:
 - ``criterion``: final ``PI`` (lower is better, so a ratio < 1 favours LM);
 - ``iterations``: LM accepted steps vs the peer's iterations.
 
-Without ``--data`` the data come from a synthetic second-order nonlinear system
+By default the data are 3000 samples collected from the MuJoCo pneumatic servo as the
+study's pipeline collects them (:func:`identification.collect.collect`); ``--data`` takes
+a Dataset file, and ``--synthetic`` a synthetic second-order nonlinear system
 (Narendra & Parthasarathy 1990, example 2:
 ``y(t) = y(t-1) y(t-2) (y(t-1) + 2.5) / (1 + y(t-1)^2 + y(t-2)^2) + u(t-1)``) driven by
 random steps with output noise. Both sides run on one thread (``OPENBLAS_NUM_THREADS=1``
@@ -31,6 +33,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+import plants  # noqa: E402
+from bench.common import format_table, row  # noqa: E402
+from identification.collect import collect  # noqa: E402
 from identification.dataset import Dataset  # noqa: E402
 from identification.nnarx import Lags, NNARXModel, Scaling  # noqa: E402
 from identification.training import TrainingResult, train_lm, train_torch  # noqa: E402
@@ -52,6 +57,11 @@ def synthetic_data(samples: int = SAMPLES, noise: float = 0.02, seed: int = 0) -
                                 "noise_std": noise, "seed": seed})
 
 
+def pneumatic_data(samples: int = SAMPLES, seed: int = 0) -> Dataset:
+    """Training data from the MuJoCo pneumatic servo, collected as the study does."""
+    return collect(plants.make("pneumatic"), samples, seed=seed)
+
+
 def _trainers(quick: bool) -> dict[str, Any]:
     cap = {"max_iter": 100} if quick else {}
     adam = {"max_iter": 1000} if quick else {}
@@ -65,14 +75,9 @@ def _best_run(train: Any, model: NNARXModel, data: Dataset, repeats: int) -> Tra
     return min((train(model, data) for _ in range(repeats)), key=lambda r: r.seconds)
 
 
-def _row(name: str, value: float, unit: str, peer: str, peer_value: float) -> dict[str, Any]:
-    return {"name": name, "value": float(f"{value:.6g}"), "unit": unit, "peer": peer,
-            "peer_value": float(f"{peer_value:.6g}")}
-
-
 def run(quick: bool = False, data: Dataset | None = None, seed: int = 0) -> list[dict[str, Any]]:
     """Bench rows (module docstring)."""
-    data = data or synthetic_data(seed=seed)
+    data = data or pneumatic_data(seed=seed)
     model = NNARXModel.initial(LAGS, HIDDEN, Scaling.fit(data.y, data.u), seed,
                                {"plant": data.metadata.get("plant"), "dt": data.dt})
     repeats = 1 if quick else 3
@@ -82,31 +87,28 @@ def run(quick: bool = False, data: Dataset | None = None, seed: int = 0) -> list
     ours = results.pop("lm")
     rows = []
     for peer, result in results.items():
-        rows += [_row("nnarx121/train_seconds", ours.seconds, "s", peer, result.seconds),
-                 _row("nnarx121/criterion", ours.criterion, "PI", peer, result.criterion),
-                 _row("nnarx121/iterations", ours.iterations, "it", peer, result.iterations)]
+        rows += [row("nnarx121/train_seconds", ours.seconds, "s", peer, result.seconds),
+                 row("nnarx121/criterion", ours.criterion, "PI", peer, result.criterion),
+                 row("nnarx121/iterations", ours.iterations, "it", peer, result.iterations)]
     return rows
-
-
-def format_table(rows: list[dict[str, Any]]) -> str:
-    """Rows as a text table; ratio = value / peer value."""
-    width = max(len(r["name"]) for r in rows)
-    lines = [f"{'benchmark':<{width}}  {'LM':>11}  {'unit':<4}  {'peer':<12} {'peer value':>11}"
-             f"  {'ratio':>7}"]
-    for r in rows:
-        ratio = r["value"] / r["peer_value"] if r["peer_value"] else float("nan")
-        lines.append(f"{r['name']:<{width}}  {r['value']:>11.4g}  {r['unit']:<4}  "
-                     f"{r['peer']:<12} {r['peer_value']:>11.4g}  {ratio:>7.3f}")
-    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="capped iterations, one repeat")
     parser.add_argument("--json", action="store_true", help="print rows as JSON")
-    parser.add_argument("--data", type=Path, help="a Dataset .npz instead of synthetic data")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--data", type=Path, help="a Dataset .npz")
+    source.add_argument("--synthetic", action="store_true",
+                        help="Narendra's system instead of the pneumatic plant")
     args = parser.parse_args(argv)
-    rows = run(args.quick, Dataset.load(args.data) if args.data else None)
+    if args.data:
+        data = Dataset.load(args.data)
+    elif args.synthetic:
+        data = synthetic_data()
+    else:
+        data = pneumatic_data()
+    rows = run(args.quick, data)
     print(json.dumps(rows, indent=2) if args.json else format_table(rows))
 
 

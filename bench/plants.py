@@ -33,6 +33,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import plants  # noqa: E402
+from bench.common import format_table, row  # noqa: E402
 from controllers import make_controller  # noqa: E402
 from controllers.registry import BASELINES, scenario  # noqa: E402
 from plants.batch import closed_loop_batch, open_loop_batch  # noqa: E402
@@ -63,11 +64,6 @@ def _best_pair(one: Callable[[], Any], two: Callable[[], Any], repeats: int) -> 
     return min(times[0]), min(times[1])
 
 
-def _row(name: str, value: float, unit: str, peer: str, peer_value: float) -> dict[str, Any]:
-    return {"name": name, "value": round(float(value), 4), "unit": unit, "peer": peer,
-            "peer_value": round(float(peer_value), 4)}
-
-
 def bench_plant(name: str, quick: bool) -> list[dict[str, Any]]:
     """All rows for one plant."""
     repeats = 2 if quick else 3
@@ -88,28 +84,28 @@ def bench_plant(name: str, quick: bool) -> list[dict[str, Any]]:
             mujoco.mj_step(plant.model, plant.data, nstep=plant.substeps)
 
     substeps = samples * plant.substeps
-    rows.append(_row(f"{name}/steps_per_s", substeps / _best(wrapped, repeats), "steps/s",
+    rows.append(row(f"{name}/steps_per_s", substeps / _best(wrapped, repeats), "steps/s",
                      "bare mj_step loop", substeps / _best(bare, repeats)))
 
     controller = make_controller("baseline", plant)
     reference, x0 = scenario(plant)
     duration = 2.0 if quick else 10.0
     wall = _best(lambda: rollout(plant, controller, reference, duration, x0), repeats)
-    rows.append(_row(f"{name}/realtime_factor[{BASELINES[name]}]", duration / wall, "x",
+    rows.append(row(f"{name}/realtime_factor[{BASELINES[name]}]", duration / wall, "x",
                      "target", RTF_TARGET.get(name, 50.0)))
 
     plant.reset(x0)
     frames = 30 if quick else 100
     small = render_rate(plant, 320, 240, frames)
-    rows.append(_row(f"{name}/render_fps_320x240", small, "frames/s", "target", 200.0))
-    rows.append(_row(f"{name}/render_fps_640x480", render_rate(plant, 640, 480, frames),
+    rows.append(row(f"{name}/render_fps_320x240", small, "frames/s", "target", 200.0))
+    rows.append(row(f"{name}/render_fps_640x480", render_rate(plant, 640, 480, frames),
                      "frames/s", "320x240 rate", small))
 
-    rows.append(_batch_row(name, plant, quick))
+    rows.append(_batchrow(name, plant, quick))
     return rows
 
 
-def _batch_row(name: str, plant: plants.Plant, quick: bool) -> dict[str, Any]:
+def _batchrow(name: str, plant: plants.Plant, quick: bool) -> dict[str, Any]:
     rng = np.random.default_rng(0)
     if plant.physics_selection() is not None:
         batch, seconds = (16, 0.5) if quick else (64, 4.0)
@@ -133,7 +129,7 @@ def _batch_row(name: str, plant: plants.Plant, quick: bool) -> dict[str, Any]:
 
         one, two = _best_pair(run(1), run(2), 1 if quick else 2)
         label = "closed-loop processes"
-    return _row(f"{name}/batch_speedup_2v1[{label}]", one / two, "x", "target", 1.7)
+    return row(f"{name}/batch_speedup_2v1[{label}]", one / two, "x", "target", 1.7)
 
 
 def run(quick: bool = False, names: list[str] | None = None) -> list[dict[str, Any]]:
@@ -141,17 +137,6 @@ def run(quick: bool = False, names: list[str] | None = None) -> list[dict[str, A
     for name in names or plants.plant_names():
         rows.extend(bench_plant(name, quick))
     return rows
-
-
-def format_table(rows: list[dict[str, Any]]) -> str:
-    width = max(len(r["name"]) for r in rows)
-    lines = [f"{'benchmark':<{width}}  {'value':>12}  {'unit':<9} {'peer':<20} {'peer value':>12}"
-             f"  {'ratio':>7}"]
-    for r in rows:
-        ratio = r["value"] / r["peer_value"] if r["peer_value"] else float("nan")
-        lines.append(f"{r['name']:<{width}}  {r['value']:>12.1f}  {r['unit']:<9} "
-                     f"{r['peer']:<20} {r['peer_value']:>12.3f}  {ratio:>7.2f}")
-    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -68,7 +68,24 @@ def _playback(plant: Plant, file: str | None = None, u: Any = None) -> Playback:
     return Playback([0.0], np.broadcast_to(np.asarray(u, float), (1, plant.nu)))
 
 
+def _nngpc(plant: Plant, model: str | None = None, **params: Any) -> Controller:
+    from controllers.nngpc import NNGPC
+    from identification.nnarx import NNARXModel
+
+    if model is None:
+        raise ControllerError("nngpc needs model=PATH.npz (an NNARX model from plantlab identify)")
+    nnarx = NNARXModel.load(model)
+    nnarx.check_compatible(plant=plant.name, dt=plant.dt)
+    params.setdefault("u_min", float(plant.u_min[0]))
+    params.setdefault("u_max", float(plant.u_max[0]))
+    for key in ("N1", "N2", "Nu", "max_iterations", "max_evaluations"):
+        if key in params:
+            params[key] = int(params[key])
+    return NNGPC(nnarx, plant.dt, **params)
+
+
 _FACTORIES: dict[str, Callable[..., Controller]] = {
+    "nngpc": _nngpc,
     "pid": _pid,
     "pd": _pid,
     "lqr": _lqr,

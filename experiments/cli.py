@@ -25,7 +25,7 @@ from plants.rollout import rollout
 from plants.trajectory import Trajectory, write_json
 from plants.video import write_video
 
-PLANT_OPTIONS = {"dt", "substeps", "noise_std", "seed"}
+SUITES = ("plants", "identification", "nngpc")
 
 
 class UsageError(ValueError):
@@ -150,21 +150,22 @@ def cmd_run(args: argparse.Namespace) -> None:
 
 
 def cmd_demo(args: argparse.Namespace) -> None:
-    args.experiment = "cartpole-lqr"
-    print("plantlab demo: cart-pole LQR balance on MuJoCo with video "
-          "(interim main job until the pneumatic NNGPC study lands)")
+    args.experiment = "pneumatic-nngpc"
+    print("plantlab demo: the pneumatic servo study (SPEC §1): excite the MuJoCo plant, "
+          "identify NNARX(4,4,1), drive it with NN predictive control")
     cmd_run(args)
-    print(f"outputs in {args.out}: trajectory.npz, metrics.json, response.png, cartpole.mp4")
+    print(f"outputs in {args.out}: metrics.json, closed_loop.png (Fig. 3), training_data.png "
+          "(Fig. 2), validation.png, hidden_sweep.png, model.npz, datasets, pneumatic.mp4")
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
-    from bench.plants import main as bench_main
+    from bench import run_suites
 
     unknown = sorted(set(args.plant or []) - set(plants.plant_names()))
     if unknown:
         raise UsageError(f"unknown plant(s) {', '.join(unknown)}")
-    plant_args = [a for name in args.plant or [] for a in ("--plant", name)]
-    bench_main(["--quick"] * args.quick + ["--json"] * args.json + plant_args)
+    run_suites(args.suite or list(SUITES), quick=args.quick, as_json=args.json,
+               plants=args.plant)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -222,7 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="speed benchmarks (table or --json)")
     p.add_argument("--quick", action="store_true")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--plant", action="append", help="only these plants")
+    p.add_argument("--suite", action="append", choices=SUITES,
+                   help="only these suites (default: all)")
+    p.add_argument("--plant", action="append", help="plants suite: only these plants")
     p.set_defaults(func=cmd_bench)
     return parser
 

@@ -43,18 +43,16 @@ class Identified:
     metrics: dict[str, Any]
 
 
-def identify(
+def collect_and_fit(
     plant_name: str,
-    out: Path,
     samples: int = 3000,
     hidden: int = 12,
     lags: Lags = STUDY_LAGS,
     restarts: int = 5,
     seed: int = 0,
-    sweep: tuple[int, ...] = (),
-    progress: bool = True,
+    progress: bool = False,
 ) -> Identified:
-    """Collect training and validation data (``samples`` each), train, validate, write.
+    """Collect training and validation data (``samples`` each), train and validate.
 
     Raises
     ------
@@ -71,12 +69,8 @@ def identify(
     plant = plants.make(plant_name)
     train = collect(plant, samples, seed=seed, progress=progress)
     val = collect(plant, samples, seed=seed + 1, progress=progress)
-    train.save(out / "train.npz")
-    val.save(out / "validation_data.npz")
-    plot_training_data(train, out / "training_data.png")
     result = fit_nnarx(train, lags, hidden, restarts=restarts, seed=seed, progress=progress)
     model = result.model
-    model.save(out / "model.npz")
     metrics = validate(model, val, k=10)
     k0 = lags.max_lag
     metrics["loop_simulation_nrmse"] = nrmse(val.y[k0:], loop_simulation(model, val)[k0:])
@@ -84,6 +78,30 @@ def identify(
                     "training_seconds": result.seconds, "training_iterations": result.iterations,
                     "training_stop": result.stop_reason, "collected_samples": samples,
                     "seed": seed})
+    return Identified(model, train, val, metrics)
+
+
+def identify(
+    plant_name: str,
+    out: Path,
+    samples: int = 3000,
+    hidden: int = 12,
+    lags: Lags = STUDY_LAGS,
+    restarts: int = 5,
+    seed: int = 0,
+    sweep: tuple[int, ...] = (),
+    progress: bool = True,
+) -> Identified:
+    """:func:`collect_and_fit`, then write the datasets, model, metrics and figures.
+
+    ``sweep`` lists hidden-unit counts to compare by one-step error on the validation set.
+    """
+    ident = collect_and_fit(plant_name, samples, hidden, lags, restarts, seed, progress)
+    model, train, val, metrics = ident.model, ident.train, ident.validation, ident.metrics
+    train.save(out / "train.npz")
+    val.save(out / "validation_data.npz")
+    model.save(out / "model.npz")
+    plot_training_data(train, out / "training_data.png")
     plot_validation(model, val, out / "validation.png")
     if sweep:
         rows = hidden_sweep(train, val, lags, hidden_units=sweep, restarts=max(1, restarts // 2),
@@ -92,7 +110,7 @@ def identify(
         plot_sweep(rows, out / "hidden_sweep.png")
         metrics["hidden_sweep_best"] = best_hidden(rows)
     write_json(out / "validation.json", metrics)
-    return Identified(model, train, val, metrics)
+    return ident
 
 
 def plot_training_data(data: Dataset, path: Path) -> Path:

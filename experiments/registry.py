@@ -6,9 +6,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from experiments import cartpole_lqr
+from experiments import cartpole_lqr, pneumatic_nngpc
 
 EXPERIMENTS: dict[str, Callable[..., dict[str, Any]]] = {
+    "pneumatic-nngpc": pneumatic_nngpc.run,
     "cartpole-lqr": cartpole_lqr.run,
 }
 

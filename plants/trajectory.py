@@ -25,6 +25,8 @@ import numpy as np
 
 _ARRAYS = ("time", "state", "output", "reference", "u_commanded", "u_applied", "saturated",
            "disturbance", "qpos", "final_state")
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 _VERSIONED = ("plantlab", "mujoco", "numpy", "scipy", "pin", "torch", "dm-control", "ruckig")
 
 
@@ -100,6 +102,7 @@ def atomic_write(path: Path, write: Any) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the usual mode
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

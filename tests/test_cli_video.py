@@ -80,13 +80,8 @@ def test_run_and_video_commands(tmp_path, capsys):
     assert video.exists()
 
 
-def test_demo_and_bench_commands(tmp_path, capsys):
-    out = tmp_path / "demo"
-    assert main(["demo", "--quick", "--out", str(out)]) == 0
-    assert {"metrics.json", "trajectory.npz", "response.png", "cartpole.mp4"} <= {
-        p.name for p in out.iterdir()}
-    capsys.readouterr()
-    assert main(["bench", "--quick", "--json", "--plant", "cartpole"]) == 0
+def test_bench_command(capsys):
+    assert main(["bench", "--quick", "--json", "--suite", "plants", "--plant", "cartpole"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert {r["name"].split("/")[1].split("[")[0] for r in rows} == {
         "steps_per_s", "realtime_factor", "render_fps_320x240", "render_fps_640x480",
