@@ -75,6 +75,11 @@ def step_overshoots(traj: Trajectory, levels: tuple[float, ...], hold_s: float) 
     return out
 
 
+def _rmse(traj: Trajectory) -> float:
+    """Root-mean-square position tracking error (m)."""
+    return float(np.sqrt(np.mean((traj.output[:, 0] - traj.reference[:, 0]) ** 2)))
+
+
 def plot_closed_loop(traj: Trajectory, path: Path) -> Path:
     """Reference, output and input (the study's Fig. 3)."""
     fig, (ax_y, ax_u) = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True)
@@ -110,13 +115,14 @@ def run(out: Path, quick: bool = False, seed: int = 0, video: bool = True) -> di
     traj = rollout(plant, controller, reference, duration, progress=not quick,
                    metadata={"experiment": "pneumatic-nngpc", "seed": seed})
     clipped = rollout(plant, NNGPC(ident.model, plant.dt, constraints="clip"), reference,
-                      duration, metadata={"experiment": "pneumatic-nngpc", "seed": seed})
+                      duration)
+    previewed = rollout(plant, NNGPC(ident.model, plant.dt, preview=reference), reference,
+                        duration)
     traj.save(out / "trajectory.npz")
     plot_closed_loop(traj, out / "closed_loop.png")
     if video:
         write_video(plant, traj, out / "pneumatic.mp4", fps=30, width=480, height=480,
                     progress=not quick)
-    err = traj.output[:, 0] - traj.reference[:, 0]
     stats = traj.stats
     overshoots = step_overshoots(traj, levels, HOLD_S)
     cost_in, cost_clip = stats["cost_inside"], stats["cost_clip"]
@@ -124,7 +130,7 @@ def run(out: Path, quick: bool = False, seed: int = 0, video: bool = True) -> di
         "one_step_nrmse": ident.metrics["one_step_nrmse"],
         "k_step_nrmse": ident.metrics["k_step_nrmse"],
         "simulation_nrmse": ident.metrics["simulation_nrmse"],
-        "tracking_rmse": float(np.sqrt(np.mean(err**2))),
+        "tracking_rmse": _rmse(traj),
         "max_overshoot_pct": max(overshoots),
         "overshoot_pct_per_step": overshoots,
         "u_min": float(traj.u_applied.min()),
@@ -139,9 +145,12 @@ def run(out: Path, quick: bool = False, seed: int = 0, video: bool = True) -> di
             "cost_clip_sum": float(cost_clip.sum()),
             "samples_clip_costlier": int(np.sum(cost_clip > cost_in * (1 + 1e-9) + 1e-12)),
             "max_clip_excess": float(np.max(cost_clip - cost_in)),
-            "clip_tracking_rmse": float(np.sqrt(np.mean(
-                (clipped.output[:, 0] - clipped.reference[:, 0]) ** 2))),
+            "clip_tracking_rmse": _rmse(clipped),
             "clip_max_overshoot_pct": max(step_overshoots(clipped, levels, HOLD_S)),
+        },
+        "preview": {  # beyond the study: the reference known N2 samples ahead
+            "tracking_rmse": _rmse(previewed),
+            "max_overshoot_pct": max(step_overshoots(previewed, levels, HOLD_S)),
         },
         "identification": ident.metrics,
     }
