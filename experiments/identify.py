@@ -3,7 +3,8 @@
 Used by ``plantlab identify`` and by the ``pneumatic-nngpc`` experiment. Writes into the
 output folder: ``train.npz``/``validation_data.npz`` (datasets), ``model.npz`` (the
 network), ``validation.json`` (metrics), ``training_data.png`` (like the study's Fig. 2),
-``validation.png`` and, with ``sweep``, ``hidden_sweep.json``/``hidden_sweep.png``.
+``validation.png`` and, with ``sweep``, ``hidden_sweep.json``/``hidden_sweep.png`` and the
+Lipschitz lag-space estimate ``lipschitz.json`` (He & Asada 1993).
 """
 
 from __future__ import annotations
@@ -22,7 +23,12 @@ from identification.collect import collect, loop_simulation  # noqa: E402
 from identification.dataset import Dataset  # noqa: E402
 from identification.errors import IdentificationError  # noqa: E402
 from identification.nnarx import Lags, NNARXModel  # noqa: E402
-from identification.structure import best_hidden, hidden_sweep, plot_sweep  # noqa: E402
+from identification.structure import (  # noqa: E402
+    best_hidden,
+    hidden_sweep,
+    lipschitz_orders,
+    plot_sweep,
+)
 from identification.training import fit_nnarx  # noqa: E402
 from identification.validation import nrmse, plot_validation, validate  # noqa: E402
 from plants.trajectory import atomic_write, write_json  # noqa: E402
@@ -109,6 +115,11 @@ def identify(
         write_json(out / "hidden_sweep.json", {"rows": rows, "best": best_hidden(rows)})
         plot_sweep(rows, out / "hidden_sweep.png")
         metrics["hidden_sweep_best"] = best_hidden(rows)
+        table = lipschitz_orders(train.y, train.u, d=lags.d)
+        write_json(out / "lipschitz.json", {"index": table.index, "n": table.n_values,
+                                            "m": table.m_values, "suggested": table.suggest(),
+                                            "table": table.format()})
+        metrics["lipschitz_suggested_lags"] = [*table.suggest(), lags.d]
     write_json(out / "validation.json", metrics)
     return ident
 
