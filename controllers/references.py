@@ -84,3 +84,40 @@ def smooth_moves(
         return np.array([pos, vel]) if with_rate else np.array([pos])
 
     return r
+
+
+class JointTrajectory:
+    """A desired joint trajectory ``qd(t)`` with its first two derivatives.
+
+    Calling it gives the rollout reference ``[qd(t), qd'(t)]`` (the shape of a joint-space
+    plant's outputs); controllers that need feedforward use :meth:`acceleration`.
+    Sinusoids ``qd_i = offset_i + amplitude_i sin(omega_i t + phase_i)``.
+    """
+
+    def __init__(self, amplitude: Sequence[float], omega: Sequence[float],
+                 phase: Sequence[float], offset: Sequence[float] | None = None) -> None:
+        self.amplitude = np.asarray(amplitude, dtype=float)
+        self.omega = np.broadcast_to(np.asarray(omega, dtype=float), self.amplitude.shape)
+        self.phase = np.broadcast_to(np.asarray(phase, dtype=float), self.amplitude.shape)
+        self.offset = np.zeros_like(self.amplitude) if offset is None else np.asarray(
+            offset, dtype=float)
+        values = (self.amplitude, self.omega, self.phase, self.offset)
+        if not all(np.all(np.isfinite(v)) for v in values):
+            raise ControllerError("trajectory parameters must be finite")
+
+    @classmethod
+    def study(cls) -> JointTrajectory:
+        """SPEC §5's ``qd = [sin 0.5t, 2 cos 0.5t]``."""
+        return cls([1.0, 2.0], 0.5, [0.0, np.pi / 2])
+
+    def position(self, t: float) -> np.ndarray:
+        return self.offset + self.amplitude * np.sin(self.omega * t + self.phase)
+
+    def velocity(self, t: float) -> np.ndarray:
+        return self.amplitude * self.omega * np.cos(self.omega * t + self.phase)
+
+    def acceleration(self, t: float) -> np.ndarray:
+        return -self.amplitude * self.omega**2 * np.sin(self.omega * t + self.phase)
+
+    def __call__(self, t: float) -> np.ndarray:
+        return np.r_[self.position(t), self.velocity(t)]

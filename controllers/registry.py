@@ -15,7 +15,7 @@ import numpy as np
 from controllers.base import Controller, ControllerError
 from controllers.linear import LQR, PID
 from controllers.playback import Playback
-from controllers.references import Reference, constant, smooth_moves, steps
+from controllers.references import JointTrajectory, Reference, constant, smooth_moves, steps
 from plants.base import Plant
 
 #: PID/PD gains per plant (SI units of the plant's signals)
@@ -34,12 +34,12 @@ LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
     "arm": ((100.0, 100.0, 1.0, 1.0), (1e-3, 1e-3)),
 }
 
-BASELINES = {"pneumatic": "pid", "cartpole": "lqr", "arm": "pd", "omni": "lqr",
-             "helicopter": "lqr"}
+BASELINES = {"pneumatic": "pid", "cartpole": "lqr", "arm": "pd", "arm-nominal": "pd",
+             "omni": "lqr", "helicopter": "lqr"}
 
 
 def _pid(plant: Plant, **params: Any) -> PID:
-    gains = dict(PID_GAINS.get(plant.name, {}))
+    gains = dict(PID_GAINS.get(plant.name.removesuffix("-nominal"), {}))
     gains.update(params)
     if "kp" not in gains:
         raise ControllerError(f"no default PID gains for {plant.name}; pass kp (and ki, kd)")
@@ -116,12 +116,10 @@ def scenario(plant: Plant) -> tuple[Reference, np.ndarray]:
     x0 = plant.default_state()
     if plant.name == "pneumatic":
         return steps([0, 4, 8, 12, 16], [[0.0], [0.05], [-0.05], [0.15], [-0.15]]), x0
-    if plant.name == "arm":
+    if plant.name.startswith("arm"):
         # the study's task: qd = [sin 0.5t, 2 cos 0.5t], started on the reference
-        def circle(t: float) -> np.ndarray:
-            return np.array([np.sin(0.5 * t), 2 * np.cos(0.5 * t),
-                             0.5 * np.cos(0.5 * t), -np.sin(0.5 * t)])
-        return circle, circle(0.0)
+        trajectory = JointTrajectory.study()
+        return trajectory, trajectory(0.0)
     if plant.name == "cartpole":
         x0 = np.array([0.0, 0.2, 0.0, 0.0])
     elif plant.name == "omni":

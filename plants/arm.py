@@ -10,6 +10,8 @@ the end effector exerts on the patient's leg; the plant's disturbance input is `
 from __future__ import annotations
 
 import dataclasses
+import math
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
@@ -116,3 +118,78 @@ class RehabArm(JointStatePlant):
 
     def _disturbance_qfrc(self, w: np.ndarray) -> np.ndarray:
         return -self.end_effector_jacobian().T @ w
+
+
+def _closed_form(params: ArmParams, q1: float, q2: float) -> tuple[float, ...]:
+    """Scalars of SPEC §5's model: ``m11, m12, m22, h, g1, g2, j11, j12, j21, j22``.
+
+    ``h = m2 l1 lc2 sin q2`` builds the Coriolis matrix ``[[-h q2', -h (q1' + q2')],
+    [h q1', 0]]``; ``j`` are the entries of the end-effector Jacobian.
+    """
+    m1, m2, l1, l2 = params.link1_mass, params.link2_mass, params.link1_length, params.link2_length
+    lc1, lc2, g = l1 / 2, l2 / 2, params.gravity
+    i1, i2 = params.link1_inertia, params.link2_inertia
+    c1, s1, c2, s2 = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2)
+    c12, s12 = math.cos(q1 + q2), math.sin(q1 + q2)
+    m11 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2
+    m12 = m2 * (lc2**2 + l1 * lc2 * c2) + i2
+    m22 = m2 * lc2**2 + i2
+    g2 = m2 * lc2 * g * c12
+    g1 = (m1 * lc1 + m2 * l1) * g * c1 + g2
+    return (m11, m12, m22, m2 * l1 * lc2 * s2, g1, g2, -l1 * s1 - l2 * s12, -l2 * s12,
+            l1 * c1 + l2 * c12, l2 * c12)
+
+
+def study_terms(params: ArmParams, q: np.ndarray, v: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The study's closed forms ``M(q), C(q, q'), G(q), J(q)`` (SPEC §5) for ``params``.
+
+    Independent of MuJoCo and Pinocchio (both agree with it to 1e-9, see the tests).
+    """
+    m11, m12, m22, h, g1, g2, j11, j12, j21, j22 = _closed_form(params, float(q[0]),
+                                                                  float(q[1]))
+    coriolis = np.array([[-h * v[1], -h * (v[0] + v[1])], [h * v[0], 0.0]])
+    return (np.array([[m11, m12], [m12, m22]]), coriolis, np.array([g1, g2]),
+            np.array([[j11, j12], [j21, j22]]))
+
+
+class NominalRehabArm(RehabArm):
+    """Paper mode: the study's closed-form equations instead of MuJoCo's physics.
+
+    ``M q'' + C q' + G = tau - J' f`` (:func:`study_terms`, plus the optional viscous
+    ``joint_damping``) is integrated by classical RK4 (one step per 5 ms sample by
+    default) with the input and force held; MuJoCo only supplies kinematics
+    (``mj_forward``) for rendering. Signals, limits and parameters are those of
+    :class:`RehabArm`.
+    """
+
+    name = "arm-nominal"
+    python_dynamics = True
+    default_substeps = 1  # RK4 at the 5 ms sample: smooth closed-form dynamics
+
+    def _acceleration(self, x: np.ndarray, tau: Sequence[float], f: Sequence[float]
+                      ) -> np.ndarray:
+        """``[q', q'']`` of the closed-form model (scalar arithmetic: the hot path)."""
+        q1, q2, v1, v2 = (float(e) for e in x)
+        m11, m12, m22, h, g1, g2, j11, j12, j21, j22 = _closed_form(self.params, q1, q2)
+        b = self.params.joint_damping
+        # tau - J' f - C q' - G - b q'
+        r1 = tau[0] - j11 * f[0] - j21 * f[1] + h * (2 * v1 * v2 + v2 * v2) - g1 - b * v1
+        r2 = tau[1] - j12 * f[0] - j22 * f[1] - h * v1 * v1 - g2 - b * v2
+        det = m11 * m22 - m12 * m12  # M is symmetric positive definite: Cramer's rule
+        return np.array([v1, v2, (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
+
+    def _advance(self, nstep: int) -> None:
+        h = float(self.model.opt.timestep)
+        tau = [float(v) for v in self.data.ctrl[self._actuator_ids]]
+        f = [float(v) for v in self._w]
+        x = self.state()
+        for _ in range(nstep):
+            k1 = self._acceleration(x, tau, f)
+            k2 = self._acceleration(x + 0.5 * h * k1, tau, f)
+            k3 = self._acceleration(x + 0.5 * h * k2, tau, f)
+            k4 = self._acceleration(x + h * k3, tau, f)
+            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self._write_state(x)
+        self.data.time += nstep * h
+        mujoco.mj_forward(self.model, self.data)

@@ -14,6 +14,7 @@ _PLANTS = {
     "omni": "plants.omni:OmniRobot",
     "helicopter": "plants.helicopter:PlanarHelicopter",
     "arm": "plants.arm:RehabArm",
+    "arm-nominal": "plants.arm:NominalRehabArm",
 }
 
 

@@ -7,25 +7,7 @@ import numpy as np
 import pytest
 
 import plants
-
-
-def _study_terms(p, q, v):
-    """SPEC §5's printed M, C, G, J for the plant's parameters."""
-    a = p.params
-    m1, m2, l1, l2 = a.link1_mass, a.link2_mass, a.link1_length, a.link2_length
-    lc1, lc2, i1, i2, g = l1 / 2, l2 / 2, a.link1_inertia, a.link2_inertia, a.gravity
-    c2, s2 = np.cos(q[1]), np.sin(q[1])
-    m11 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2
-    m12 = m2 * (lc2**2 + l1 * lc2 * c2) + i2
-    mass = np.array([[m11, m12], [m12, m2 * lc2**2 + i2]])
-    h = m2 * l1 * lc2 * s2
-    cor = np.array([[-h * v[1], -h * (v[0] + v[1])], [h * v[0], 0.0]])
-    grav = np.array([(m1 * lc1 + m2 * l1) * g * np.cos(q[0]) + m2 * lc2 * g * np.cos(q[0] + q[1]),
-                     m2 * lc2 * g * np.cos(q[0] + q[1])])
-    s1, c1 = np.sin(q[0]), np.cos(q[0])
-    s12, c12 = np.sin(q[0] + q[1]), np.cos(q[0] + q[1])
-    jac = np.array([[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]])
-    return mass, cor, grav, jac
+from plants.arm import study_terms
 
 
 @pytest.mark.parametrize("overrides", [{}, {"link2_mass": 1.105, "link1_length": 0.4}])
@@ -50,7 +32,7 @@ def test_pinocchio_matches_study_closed_forms():
     rng = np.random.default_rng(1)
     for _ in range(25):
         q, v = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-3, 3, 2)
-        mass, cor, grav, jac = _study_terms(p, q, v)
+        mass, cor, grav, jac = study_terms(p.params, q, v)
         np.testing.assert_allclose(rb.mass_matrix(q), mass, atol=1e-9)
         np.testing.assert_allclose(rb.coriolis(q, v) @ v, cor @ v, atol=1e-9)
         np.testing.assert_allclose(rb.gravity(q), grav, atol=1e-9)
@@ -80,3 +62,25 @@ def test_pd_tracks_study_reference():
     traj = rollout(p, make_controller("pd", p), ref, 10.0, x0)
     err = np.abs(traj.output[:, :2] - traj.reference[:, :2])
     assert err.max() < 0.1  # plain PD without gravity compensation: bounded, not exact
+
+
+def test_nominal_arm_matches_mujoco_arm():
+    """Paper mode (closed forms) and physics mode: same accelerations, same short swing."""
+    a, b = plants.make("arm", joint_damping=0.1), plants.make("arm-nominal", joint_damping=0.1)
+    rng = np.random.default_rng(2)
+    f = np.array([0.5, -0.3])
+    for _ in range(20):
+        x, tau = rng.uniform(-2, 2, 4), rng.uniform(-5, 5, 2)
+        a.set_state(x)
+        a.data.ctrl[:] = tau
+        a.data.qfrc_applied[:] = -a.end_effector_jacobian().T @ f
+        mujoco.mj_forward(a.model, a.data)
+        np.testing.assert_allclose(b._acceleration(x, tau, f)[2:], a.data.qacc, atol=1e-9)
+    x0 = [0.3, 1.5, 0.5, 0.0]
+    a.reset(x0)
+    b.reset(x0)
+    for _ in range(40):  # 0.2 s of a (chaotic) double-pendulum swing
+        a.step([1.0, -0.5], f)
+        b.step([1.0, -0.5], f)
+    np.testing.assert_allclose(a.state(), b.state(), atol=2e-3)
+    assert b.time == pytest.approx(0.2)
