@@ -53,9 +53,9 @@ class Controller:
 def as_matrix(value: Any, shape: tuple[int, int], what: str) -> np.ndarray:
     """``value`` as a float matrix of ``shape`` (a scalar or vector becomes a diagonal)."""
     arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = arr * np.eye(*shape)
-    elif arr.ndim == 1 and shape[0] == shape[1] and arr.size == shape[0]:
+    if arr.ndim == 0 and shape[0] == shape[1]:
+        arr = np.full(shape[0], float(arr))
+    if arr.ndim == 1 and shape[0] == shape[1] and arr.size == shape[0]:
         arr = np.diag(arr)
     if arr.shape != shape:
         raise ControllerError(f"{what} must have shape {shape}, got {np.shape(value)}")

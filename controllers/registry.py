@@ -13,17 +13,17 @@ from typing import Any
 import numpy as np
 
 from controllers.base import Controller, ControllerError
+from controllers.computed_torque import ComputedTorque, JointPD
 from controllers.linear import LQR, PID
 from controllers.playback import Playback
 from controllers.references import JointTrajectory, Reference, constant, smooth_moves, steps
+from controllers.robot_nn import NNRobotController
 from plants.base import Plant
 
 #: PID/PD gains per plant (SI units of the plant's signals)
 PID_GAINS: dict[str, dict[str, Any]] = {
     # valve volts per metre of position error; derivative on the measured position
     "pneumatic": {"kp": 40.0, "ki": 0.0, "kd": 2.0, "error_index": (0,)},
-    # joint torques: PD on joint angles with measured joint rates
-    "arm": {"kp": (100.0, 30.0), "kd": (10.0, 2.0), "error_index": (0, 1), "rate_index": (2, 3)},
 }
 
 #: LQR weights per plant: (Q diagonal, R diagonal)
@@ -38,8 +38,10 @@ BASELINES = {"pneumatic": "pid", "cartpole": "lqr", "arm": "pd", "arm-nominal": 
              "omni": "lqr", "helicopter": "lqr"}
 
 
-def _pid(plant: Plant, **params: Any) -> PID:
-    gains = dict(PID_GAINS.get(plant.name.removesuffix("-nominal"), {}))
+def _pid(plant: Plant, **params: Any) -> Controller:
+    if plant.name.startswith("arm"):  # joint-space PD on [q, q'] (controllers.computed_torque)
+        return JointPD.from_plant(plant, **params)
+    gains = dict(PID_GAINS.get(plant.name, {}))
     gains.update(params)
     if "kp" not in gains:
         raise ControllerError(f"no default PID gains for {plant.name}; pass kp (and ki, kd)")
@@ -84,8 +86,19 @@ def _nngpc(plant: Plant, model: str | None = None, **params: Any) -> Controller:
     return NNGPC(nnarx, plant.dt, **params)
 
 
+def _study_arm(cls: Any) -> Callable[..., Controller]:
+    """Factory of an arm tracking controller on SPEC §5's reference ``qd``."""
+
+    def factory(plant: Plant, **params: Any) -> Controller:
+        return cls.from_plant(plant, JointTrajectory.study(), **params)
+
+    return factory
+
+
 _FACTORIES: dict[str, Callable[..., Controller]] = {
     "nngpc": _nngpc,
+    "computed-torque": _study_arm(ComputedTorque),
+    "nn-robot": _study_arm(NNRobotController),
     "pid": _pid,
     "pd": _pid,
     "lqr": _lqr,
