@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import Controller, ControllerError
+from controllers.blf import BLFAdaptiveNN, BLFModelBased
 from controllers.computed_torque import ComputedTorque, JointPD
 from controllers.linear import LQR, PID
 from controllers.playback import Playback
@@ -97,6 +98,8 @@ def _study_arm(cls: Any) -> Callable[..., Controller]:
 
 _FACTORIES: dict[str, Callable[..., Controller]] = {
     "nngpc": _nngpc,
+    "blf-mb": _study_arm(BLFModelBased),
+    "blf-nn": _study_arm(BLFAdaptiveNN),
     "computed-torque": _study_arm(ComputedTorque),
     "nn-robot": _study_arm(NNRobotController),
     "pid": _pid,

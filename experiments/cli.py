@@ -19,7 +19,7 @@ import plants  # sets MUJOCO_GL before mujoco is imported anywhere
 from controllers import controller_names, make_controller
 from controllers.registry import scenario
 from experiments.output import staged_output
-from experiments.registry import experiment_names, run_experiment
+from experiments.registry import ROBUSTNESS, experiment_names, run_experiment
 from plants.plotting import plot_response
 from plants.rollout import rollout
 from plants.trajectory import Trajectory, write_json
@@ -144,8 +144,12 @@ def cmd_run(args: argparse.Namespace) -> None:
     if args.experiment not in experiment_names():
         raise UsageError(f"unknown experiment {args.experiment!r}; known: "
                          f"{', '.join(experiment_names())}")
+    robustness = getattr(args, "robustness", False)
+    if robustness and args.experiment not in ROBUSTNESS:
+        raise UsageError(f"experiment {args.experiment} has no --robustness study")
     with staged_output(args.out) as tmp:
-        result = run_experiment(args.experiment, tmp, quick=args.quick, seed=args.seed)
+        result = run_experiment(args.experiment, tmp, quick=args.quick, seed=args.seed,
+                                robustness=robustness)
     print(json.dumps(result["metrics"], indent=2))
 
 
@@ -210,6 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run a registered experiment")
     p.add_argument("experiment")
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--robustness", action="store_true",
+                   help="add the robustness study (rehab-arm)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_run)
