@@ -161,7 +161,10 @@ def simulate(plant: Plant, model_plant: Plant, force: InteractionForce, duration
 
 
 def plot_study(runs: dict[str, Trajectory | str], path: Path, title: str) -> Path:
-    """q vs qd, z1 with +/-ka, z2 with +/-kb and torques per joint, all controllers."""
+    """q vs qd (+/-kc1 dotted), z1 with +/-ka, z2 with +/-kb and torques per joint.
+
+    The axes are fixed around the bounds, so a diverged controller leaves the frame.
+    """
     trajectory = JointTrajectory.study()
     fig, axes = plt.subplots(4, 2, figsize=(12, 11), sharex=True)
     finished = {name: traj for name, traj in runs.items() if isinstance(traj, Trajectory)}
@@ -178,8 +181,12 @@ def plot_study(runs: dict[str, Trajectory | str], path: Path, title: str) -> Pat
         for row, bound in ((1, KA[j]), (2, KB[j])):
             for sign in (-1, 1):
                 axes[row, j].axhline(sign * bound, color="r", ls=":", lw=1.0)
+        for sign in (-1, 1):
+            axes[0, j].axhline(sign * KC1[j], color="gray", ls=":", lw=1.0)
+        axes[0, j].set_ylim(-1.3 * KC1[j], 1.3 * KC1[j])  # a diverged run leaves the frame
         axes[1, j].set_ylim(-2.5 * KA[j], 2.5 * KA[j])
         axes[2, j].set_ylim(-2.5 * KB[j], 2.5 * KB[j])
+        axes[3, j].set_ylim(-25.0, 25.0)
         for row, label in enumerate((f"q{j + 1} (rad)", f"z1{j + 1} (rad)",
                                      f"z2{j + 1} (rad/s)", f"tau{j + 1} (N m)")):
             axes[row, j].set_ylabel(label)
