@@ -11,6 +11,7 @@ import scipy.linalg
 
 from controllers.base import Controller, ControllerError, as_matrix, as_vector
 from plants.base import Plant
+from plants.linear import zoh
 from plants.nominal import ControlAffineModel
 
 
@@ -130,15 +131,6 @@ class LQR(Controller):
 
     def describe(self) -> dict[str, Any]:
         return {"controller": self.name, "K": self.k.tolist(), "u_eq": self.u_eq.tolist()}
-
-
-def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretisation of ``x' = A x + B u`` (matrix exponential)."""
-    n, m = b.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = a, b
-    e = scipy.linalg.expm(block * dt)
-    return e[:n, :n], e[:n, n:]
 
 
 def linearize_plant(

@@ -302,6 +302,10 @@ class Plant:
         """Noise-free output vector."""
         raise NotImplementedError
 
+    def positions(self) -> np.ndarray:
+        """MuJoCo ``qpos`` (recorded in trajectories for video)."""
+        return self.data.qpos.copy()
+
     def measure(self) -> np.ndarray:
         """Output vector plus the seeded measurement noise."""
         y = self.output()

@@ -8,11 +8,32 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm.auto import tqdm
 
-from plants.base import Plant
 from plants.errors import PlantError, check_finite
 from plants.trajectory import Trajectory, package_versions
 
 Signal = Callable[[float], Sequence[float]]
+
+
+class PlantLike(Protocol):
+    """What :func:`rollout` needs of a plant (:class:`plants.base.Plant`, ``LinearPlant``)."""
+
+    name: str
+    dt: float
+    nx: int
+    ny: int
+    nu: int
+    nw: int
+
+    def reset(self, x0: Sequence[float] | None = None) -> np.ndarray: ...
+
+    def state(self) -> np.ndarray: ...
+
+    def positions(self) -> np.ndarray: ...
+
+    def step(self, u: Sequence[float], w: Sequence[float] | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+    def describe(self) -> dict[str, Any]: ...
 
 
 class ControllerLike(Protocol):
@@ -41,7 +62,7 @@ def _signal(value: Signal | Sequence[float] | None, n: int, what: str) -> Signal
 
 
 def rollout(
-    plant: Plant,
+    plant: PlantLike,
     controller: ControllerLike,
     reference: Signal | Sequence[float] | None = None,
     duration: float = 10.0,
@@ -82,7 +103,7 @@ def rollout(
     n = max(1, int(round(duration / plant.dt)))
     ref = _signal(reference, plant.ny, "reference")
     dist = _signal(disturbance, plant.nw, "disturbance")
-    nq = plant.model.nq
+    nq = len(plant.positions())
     rec = {
         "time": np.arange(n) * plant.dt,
         "state": np.empty((n, plant.nx)),
@@ -102,7 +123,7 @@ def rollout(
         r = np.asarray(ref(t), dtype=float)
         w = np.asarray(dist(t), dtype=float)
         rec["state"][k] = plant.state()
-        rec["qpos"][k] = plant.data.qpos
+        rec["qpos"][k] = plant.positions()
         rec["output"][k] = y
         rec["reference"][k] = r
         rec["disturbance"][k] = w

@@ -9,11 +9,12 @@ import pytest
 
 import plants
 from controllers import ControllerError, make_controller
-from controllers.linear import LQR, PID, linearize_plant, zoh
+from controllers.linear import LQR, PID, linearize_plant
 from controllers.playback import Playback
 from controllers.references import smooth_moves, steps
 from plants.batch import closed_loop_batch, open_loop_batch
 from plants.errors import PlantError
+from plants.linear import zoh
 from plants.rollout import rollout
 from plants.trajectory import Trajectory
 

@@ -1,0 +1,106 @@
+"""What the ADP algorithms share: quadratic bases, least squares, RLS, iterate histories."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from controllers.base import ControllerError
+
+
+class ADPError(ControllerError):
+    """Bad ADP input: non-stabilising initial gain, rank-deficient data, infeasible gamma."""
+
+
+def quadratic_basis(x: np.ndarray) -> np.ndarray:
+    """``phi(x) = [x_i x_j for i <= j]`` along the last axis, so ``x'Px = phi(x) . vech_w(P)``.
+
+    ``x`` has shape ``(..., n)``; the result ``(..., n (n + 1) / 2)``.
+    """
+    x = np.asarray(x, dtype=float)
+    i, j = np.triu_indices(x.shape[-1])
+    return x[..., i] * x[..., j]
+
+
+def weights_from_symmetric(p: np.ndarray) -> np.ndarray:
+    """``w`` with ``phi(x) . w = x'Px``: diagonal entries once, off-diagonal ones doubled."""
+    p = np.asarray(p, dtype=float)
+    i, j = np.triu_indices(p.shape[0])
+    return np.where(i == j, 1.0, 2.0) * p[i, j]
+
+
+def symmetric_from_weights(w: np.ndarray, n: int) -> np.ndarray:
+    """The symmetric ``P`` of :func:`weights_from_symmetric`'s ``w``."""
+    w = np.asarray(w, dtype=float)
+    i, j = np.triu_indices(n)
+    if w.shape != (i.size,):
+        raise ADPError(f"need {i.size} weights for a {n} x {n} symmetric matrix, got {w.shape}")
+    p = np.zeros((n, n))
+    p[i, j] = np.where(i == j, 1.0, 0.5) * w
+    return p + np.triu(p, 1).T
+
+
+def least_squares(phi: np.ndarray, target: np.ndarray, what: str = "least squares",
+                  rcond: float = 1e-10) -> np.ndarray:
+    """Solve ``phi w = target`` in the least-squares sense; refuse rank-deficient data.
+
+    Raises
+    ------
+    ADPError
+        If ``phi`` has fewer rows than columns or is numerically rank deficient (no
+        persistence of excitation: add probing noise or more samples).
+    """
+    phi = np.atleast_2d(np.asarray(phi, dtype=float))
+    rows, cols = phi.shape
+    if rows < cols:
+        raise ADPError(f"{what}: {rows} samples for {cols} unknowns; collect at least {cols}")
+    sv = np.linalg.svd(phi, compute_uv=False)
+    if sv[-1] <= rcond * sv[0]:
+        raise ADPError(f"{what}: regression matrix is rank deficient (condition "
+                       f"{sv[0] / max(sv[-1], 1e-300):.3g}); the data are not persistently "
+                       "exciting: add probing noise")
+    return np.linalg.lstsq(phi, np.asarray(target, dtype=float), rcond=None)[0]
+
+
+class RecursiveLeastSquares:
+    """Recursive least squares for ``phi . w = y`` with forgetting factor ``forgetting``."""
+
+    def __init__(self, n: int, initial_covariance: float = 1e6, forgetting: float = 1.0,
+                 w0: np.ndarray | None = None) -> None:
+        if not 0 < forgetting <= 1:
+            raise ADPError("forgetting factor must lie in (0, 1]")
+        self.w = np.zeros(n) if w0 is None else np.asarray(w0, float).copy()
+        self.p = initial_covariance * np.eye(n)
+        self.forgetting = forgetting
+
+    def update(self, phi: np.ndarray, y: float) -> np.ndarray:
+        """One measurement; returns the new weights."""
+        phi = np.asarray(phi, dtype=float)
+        p_phi = self.p @ phi
+        gain = p_phi / (self.forgetting + phi @ p_phi)
+        self.w = self.w + gain * (y - phi @ self.w)
+        self.p = (self.p - np.outer(gain, p_phi)) / self.forgetting
+        return self.w
+
+
+@dataclasses.dataclass
+class IterateHistory:
+    """Iterates of an ADP algorithm: ``P`` (or weights) per iteration, residuals, times."""
+
+    iterates: list[np.ndarray] = dataclasses.field(default_factory=list)
+    residuals: list[float] = dataclasses.field(default_factory=list)
+    times: list[float] = dataclasses.field(default_factory=list)
+
+    def append(self, iterate: np.ndarray, residual: float, time: float = np.nan) -> None:
+        self.iterates.append(np.array(iterate, dtype=float))
+        self.residuals.append(float(residual))
+        self.times.append(float(time))
+
+    def __len__(self) -> int:
+        return len(self.iterates)
+
+    def relative_errors(self, reference: np.ndarray) -> np.ndarray:
+        """``||X_k - reference||_F / ||reference||_F`` per iterate."""
+        ref = np.asarray(reference, float)
+        return np.array([np.linalg.norm(x - ref) / np.linalg.norm(ref) for x in self.iterates])
