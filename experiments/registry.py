@@ -6,11 +6,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from experiments import cartpole_lqr, pneumatic_nngpc, rehab_arm
+from experiments import adp_mujoco, cartpole_lqr, pneumatic_nngpc, rehab_arm
 
 EXPERIMENTS: dict[str, Callable[..., dict[str, Any]]] = {
     "pneumatic-nngpc": pneumatic_nngpc.run,
     "rehab-arm": rehab_arm.run,
+    "adp-mujoco": adp_mujoco.run,
     "cartpole-lqr": cartpole_lqr.run,
 }
 #: experiments that take ``robustness=True`` (``plantlab run NAME --robustness``)
