@@ -269,7 +269,7 @@ def hinf_q_learning(step: Callable[[np.ndarray, np.ndarray], np.ndarray], x0: An
     gamma : float
         Prescribed L2 gain.
     probing : float or (float, float)
-        Standard deviation of the probing noise on ``u`` and ``w`` (one value for both).
+        Standard deviations of the probing noise on ``u`` and ``w``; one value sets both.
     samples_per_update : int, optional
         Transitions per least-squares fit (default twice the ``(n+m+q)(n+m+q+1)/2``
         unknowns).
