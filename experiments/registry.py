@@ -6,11 +6,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from experiments import adp_mujoco, cartpole_lqr, pneumatic_nngpc, rehab_arm
+from experiments import adp_mujoco, adp_power_plant, cartpole_lqr, pneumatic_nngpc, rehab_arm
 
 EXPERIMENTS: dict[str, Callable[..., dict[str, Any]]] = {
     "pneumatic-nngpc": pneumatic_nngpc.run,
     "rehab-arm": rehab_arm.run,
+    "adp-power-plant": adp_power_plant.run,
     "adp-mujoco": adp_mujoco.run,
     "cartpole-lqr": cartpole_lqr.run,
 }

@@ -1,0 +1,163 @@
+"""ADP on the power plant (SPEC §4, Wang, Zhou & Wen 1993) against exact Riccati solutions.
+
+- CT HDP / integral RL (Vrabie): one trajectory, states sampled every 0.1 s, an update of
+  ``P`` every 1.5 s (15 segments of T = 0.1 s), 60 s as in the document, then run on until
+  it converges; ``A`` is never used. Also the model-based CT-HDP iterate 39 from ``P0 = 0``
+  against the document's printed "CARE" matrix.
+- DT ADHDP (Q-learning, value-iteration scheme, model-free) at 0.01 s, 400 updates as in the
+  document, with the per-step cost ``(x'Qx + u'Ru) dt`` so that its ``P`` approximates the
+  continuous one; Q-learning (Bradtke's policy scheme) at 0.1 s to convergence.
+- Kleinman's policy iteration; the H-infinity Q-learning game on the discrete F-16 model.
+
+References are scipy's ``solve_continuous_are`` / ``solve_discrete_are`` (the augmented DARE
+for the game). Figures: the P entries P11, P13, P24, P44 over time like the document's.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import scipy.linalg  # noqa: E402
+
+from controllers.adp.basis import IterateHistory  # noqa: E402
+from controllers.adp.continuous import (  # noqa: E402
+    ct_hdp_model,
+    integral_rl,
+    kleinman,
+    linear_simulator,
+)
+from controllers.adp.discrete import linear_step, q_learning  # noqa: E402
+from controllers.adp.hinf import hinf_q_learning  # noqa: E402
+from plants.linear import F16_A, F16_B, F16_E, POWER_PLANT_A, POWER_PLANT_B, zoh  # noqa: E402
+from plants.trajectory import atomic_write, write_json  # noqa: E402
+
+Q, R = np.eye(4), np.eye(1)
+X0 = np.array([1.0, 0.5, -0.5, 0.2])
+#: the document's printed "CARE" matrix (equal to the CT-HDP iterate 39, SPEC §4)
+DOCUMENT_CARE = np.array([[0.4750, 0.4766, 0.0601, 0.4751], [0.4766, 0.7831, 0.1237, 0.3829],
+                          [0.0601, 0.1237, 0.0513, 0.0298], [0.4751, 0.3829, 0.0298, 2.3370]])
+DOCUMENT_CT_HDP = np.array([[0.4753, 0.4771, 0.0602, 0.4770], [0.4771, 0.7838, 0.1238, 0.3852],
+                            [0.0602, 0.1238, 0.0513, 0.0302], [0.4770, 0.3852, 0.0302, 2.3462]])
+PLOTTED = ((0, 0), (0, 2), (1, 3), (3, 3))
+
+
+def care() -> np.ndarray:
+    return scipy.linalg.solve_continuous_are(POWER_PLANT_A, POWER_PLANT_B, Q, R)
+
+
+def rel_err(p: np.ndarray, ref: np.ndarray) -> float:
+    return float(np.linalg.norm(p - ref) / np.linalg.norm(ref))
+
+
+def updates_to(history: IterateHistory, ref: np.ndarray, tol: float) -> int | None:
+    """First update whose iterate is within ``tol`` relative error (None: never)."""
+    below = np.flatnonzero(history.relative_errors(ref) < tol)
+    return int(below[0]) + 1 if below.size else None
+
+
+def ct_hdp(updates: int) -> Any:
+    """Vrabie's integral RL on the power plant (SPEC setting), probing kicks between updates."""
+    return integral_rl(linear_simulator(POWER_PLANT_A, POWER_PLANT_B), POWER_PLANT_B, Q, R, X0,
+                       T=0.1, sample_dt=0.1, segments_per_update=15, updates=updates,
+                       probing=0.5, seed=0)
+
+
+def plot_p_entries(histories: dict[str, tuple[np.ndarray, IterateHistory]], p_star: np.ndarray,
+                   path: Path) -> Path:
+    fig, axes = plt.subplots(1, len(histories), figsize=(6 * len(histories), 4), squeeze=False)
+    for ax, (label, (times, history)) in zip(axes[0], histories.items(), strict=True):
+        stack = np.array(history.iterates)
+        for i, j in PLOTTED:
+            line, = ax.step(times, stack[:, i, j], where="post", label=f"P({i + 1},{j + 1})")
+            ax.axhline(p_star[i, j], color=line.get_color(), ls=":", lw=0.8)
+        ax.set_xlabel("time (s)")
+        ax.set_title(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("Convergence of the P matrix parameters (dotted: scipy CARE)")
+    fig.tight_layout()
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
+    plt.close(fig)
+    return path
+
+
+def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
+    """All the metrics of the issue (``quick``: fewer updates for the long runs)."""
+    p_star = care()
+    ct60 = ct_hdp(40)  # 40 updates x 1.5 s = 60 s
+    ct_long = ct_hdp(120 if quick else 200)
+    model39 = ct_hdp_model(POWER_PLANT_A, POWER_PLANT_B, Q, R, 0.1, iterations=39)
+
+    dt = 0.01
+    ad, bd = zoh(POWER_PLANT_A, POWER_PLANT_B, dt)
+    adhdp = q_learning(linear_step(ad, bd), 4, 1, Q * dt, R * dt, probing=1.0, seed=seed,
+                       max_iter=400, tol=1e-15)
+    p_dt = scipy.linalg.solve_discrete_are(ad, bd, Q * dt, R * dt)
+
+    ad1, bd1 = zoh(POWER_PLANT_A, POWER_PLANT_B, 0.1)
+    bradtke = q_learning(linear_step(ad1, bd1), 4, 1, Q, R, k0=np.zeros((1, 4)),
+                         scheme="policy", probing=1.0, seed=seed)
+    p_dt1 = scipy.linalg.solve_discrete_are(ad1, bd1, Q, R)
+
+    klein = kleinman(POWER_PLANT_A, POWER_PLANT_B, Q, R, np.zeros((1, 4)))
+    kleinman_iters = updates_to(klein.history, p_star, 1e-9)
+
+    gamma = 1.0
+    p_game = scipy.linalg.solve_discrete_are(F16_A, np.hstack([F16_B, F16_E]), np.eye(3),
+                                             np.diag([1.0, -gamma**2]))
+    game_plant = {"x": np.array([1.0, -1.0, 0.5])}
+
+    def f16_step(u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        game_plant["x"] = F16_A @ game_plant["x"] + F16_B @ u + F16_E @ w
+        return game_plant["x"]
+
+    game = hinf_q_learning(f16_step, game_plant["x"], 1, 1, np.eye(3), np.eye(1), gamma,
+                           probing=0.1, seed=seed)
+
+    metrics = {
+        "ct_hdp_rel_err": rel_err(ct60.p, p_star),
+        "ct_hdp_updates": len(ct60.history),
+        "ct_hdp_converged_rel_err": rel_err(ct_long.p, p_star),
+        "ct_hdp_updates_to_1e-6": updates_to(ct_long.history, p_star, 1e-6),
+        "ct_hdp_iter39_vs_document": float(np.abs(model39.p - DOCUMENT_CARE).max()),
+        "ct_hdp_60s_vs_document_ct_hdp": float(np.abs(ct60.p - DOCUMENT_CT_HDP).max()),
+        "care_vs_document_ct_hdp": float(np.abs(p_star - DOCUMENT_CT_HDP).max()),
+        "dt_adhdp_rel_err": rel_err(adhdp.p, p_dt),
+        "dt_adhdp_rel_err_vs_care": rel_err(adhdp.p, p_star),
+        "dt_adhdp_updates": adhdp.iterations,
+        "dt_adhdp_samples": adhdp.samples,
+        "kleinman_iters": kleinman_iters,
+        "q_learning_rel_err": rel_err(bradtke.p, p_dt1),
+        "q_learning_samples": bradtke.samples,
+        "hinf_rel_err": rel_err(game.p, p_game),
+        "hinf_updates": len(game.history),
+        "P_ct_hdp_60s": ct60.p.tolist(),
+        "P_care": p_star.tolist(),
+    }
+    times_ct = 1.5 * np.arange(1, len(ct60.history) + 1)
+    times_dt = dt * 15 * np.arange(1, len(adhdp.history) + 1)  # one update per 15 samples
+    plot_p_entries({"CT HDP (integral RL), 0.1 s samples, 1.5 s updates": (times_ct, ct60.history),
+                    "DT ADHDP (Q-learning), 0.01 s": (times_dt, _p_history(adhdp.history))},
+                   p_star, out / "p_entries.png")
+    result = {"experiment": "adp-power-plant", "mode": "paper", "metrics": metrics,
+              "paper": {"ct_hdp_after_40_updates": DOCUMENT_CT_HDP.tolist(),
+                        "printed_care": DOCUMENT_CARE.tolist(),
+                        "dt_adhdp": "P after 400 updates at 0.01 s"}}
+    write_json(out / "metrics.json", result)
+    return result
+
+
+def _p_history(h_history: IterateHistory) -> IterateHistory:
+    """Q-learning kernels ``H`` -> value kernels ``P = H_xx - H_xu H_uu^-1 H_ux``."""
+    out = IterateHistory()
+    for h, res in zip(h_history.iterates, h_history.residuals, strict=True):
+        hxx, hxu, huu = h[:4, :4], h[:4, 4:], h[4:, 4:]
+        out.append(hxx - hxu @ np.linalg.solve(huu, hxu.T) if np.all(np.linalg.eigvalsh(huu) > 0)
+                   else np.full((4, 4), np.nan), res)
+    return out

@@ -1,0 +1,28 @@
+"""The power-plant ADP experiment against scipy's Riccati solutions and the document."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from experiments.adp_power_plant import DOCUMENT_CT_HDP, care
+from experiments.cli import main
+
+
+def test_scipy_care_is_the_documents_ct_hdp_result():
+    np.testing.assert_allclose(care(), DOCUMENT_CT_HDP, atol=5e-5)  # printed to 4 digits
+
+
+def test_adp_power_plant_metrics(tmp_path):
+    out = tmp_path / "adp"
+    assert main(["run", "adp-power-plant", "--quick", "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())["metrics"]
+    assert m["ct_hdp_updates"] == 40  # 60 s of 1.5 s updates
+    assert m["ct_hdp_rel_err"] < 1e-2  # not yet converged at 60 s (document: 4 digits)
+    assert m["ct_hdp_converged_rel_err"] < 1e-9 and m["ct_hdp_updates_to_1e-6"] <= 120
+    assert m["ct_hdp_iter39_vs_document"] < 1.5e-4
+    assert m["kleinman_iters"] <= 10
+    assert m["q_learning_rel_err"] < 1e-10 and m["hinf_rel_err"] < 1e-6
+    assert m["dt_adhdp_rel_err"] < 1e-2 and m["dt_adhdp_updates"] == 400
+    assert (out / "p_entries.png").exists()
