@@ -25,7 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.linalg  # noqa: E402
 
-from controllers.adp.basis import IterateHistory  # noqa: E402
+from controllers.adp.basis import IterateHistory, value_kernel  # noqa: E402
 from controllers.adp.continuous import (  # noqa: E402
     ct_hdp_model,
     integral_rl,
@@ -143,7 +143,8 @@ def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
     times_ct = 1.5 * np.arange(1, len(ct60.history) + 1)
     times_dt = dt * 15 * np.arange(1, len(adhdp.history) + 1)  # one update per 15 samples
     plot_p_entries({"CT HDP (integral RL), 0.1 s samples, 1.5 s updates": (times_ct, ct60.history),
-                    "DT ADHDP (Q-learning), 0.01 s": (times_dt, _p_history(adhdp.history))},
+                    "DT ADHDP (Q-learning), 0.01 s":
+                        (times_dt, adhdp.history.mapped(lambda h: value_kernel(h, 4)))},
                    p_star, out / "p_entries.png")
     result = {"experiment": "adp-power-plant", "mode": "paper", "metrics": metrics,
               "paper": {"ct_hdp_after_40_updates": DOCUMENT_CT_HDP.tolist(),
@@ -152,12 +153,3 @@ def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
     write_json(out / "metrics.json", result)
     return result
 
-
-def _p_history(h_history: IterateHistory) -> IterateHistory:
-    """Q-learning kernels ``H`` -> value kernels ``P = H_xx - H_xu H_uu^-1 H_ux``."""
-    out = IterateHistory()
-    for h, res in zip(h_history.iterates, h_history.residuals, strict=True):
-        hxx, hxu, huu = h[:4, :4], h[:4, 4:], h[4:, 4:]
-        out.append(hxx - hxu @ np.linalg.solve(huu, hxu.T) if np.all(np.linalg.eigvalsh(huu) > 0)
-                   else np.full((4, 4), np.nan), res)
-    return out

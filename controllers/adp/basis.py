@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
@@ -84,6 +85,18 @@ class RecursiveLeastSquares:
         return self.w
 
 
+def value_kernel(h: np.ndarray, n: int) -> np.ndarray:
+    """``P = H_xx - H_xu H_uu^-1 H_ux`` of a Q-function kernel ``H`` on ``z = [x; u]``.
+
+    NaN where ``H_uu`` is not positive definite (an early Q-learning iterate).
+    """
+    h = np.asarray(h, dtype=float)
+    hxx, hxu, huu = h[:n, :n], h[:n, n:], h[n:, n:]
+    if np.linalg.eigvalsh(huu).min() <= 0:
+        return np.full((n, n), np.nan)
+    return hxx - hxu @ np.linalg.solve(huu, hxu.T)
+
+
 @dataclasses.dataclass
 class IterateHistory:
     """Iterates of an ADP algorithm: ``P`` (or weights) per iteration, residuals, times."""
@@ -100,7 +113,17 @@ class IterateHistory:
     def __len__(self) -> int:
         return len(self.iterates)
 
-    def relative_errors(self, reference: np.ndarray) -> np.ndarray:
-        """``||X_k - reference||_F / ||reference||_F`` per iterate."""
+    def relative_errors(self, reference: np.ndarray,
+                        transform: Callable[[np.ndarray], np.ndarray] | None = None
+                        ) -> np.ndarray:
+        """``||T(X_k) - reference||_F / ||reference||_F`` per iterate (``T``: ``transform``,
+        e.g. :func:`value_kernel` for Q-learning kernels; identity by default)."""
         ref = np.asarray(reference, float)
-        return np.array([np.linalg.norm(x - ref) / np.linalg.norm(ref) for x in self.iterates])
+        t = transform or (lambda x: x)
+        return np.array([np.linalg.norm(t(x) - ref) / np.linalg.norm(ref)
+                         for x in self.iterates])
+
+    def mapped(self, transform: Callable[[np.ndarray], np.ndarray]) -> IterateHistory:
+        """A copy with every iterate transformed (residuals and times kept)."""
+        return IterateHistory([transform(x) for x in self.iterates], list(self.residuals),
+                              list(self.times))

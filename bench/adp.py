@@ -1,0 +1,137 @@
+"""ADP algorithms on the power plant: iterations, wall time and data to a relative error 1e-6.
+
+Run ``python -m bench.adp [--quick] [--json]``. Every algorithm solves the power plant of
+SPEC §4 (Q = I, R = 1): the continuous ones (Kleinman, model-based CT HDP with T = 0.1 s,
+integral RL) against scipy's CARE, the discrete ones (value iteration, Hewer, DHP,
+data-based HDP, Q-learning in both schemes) on the zero-order hold at 0.1 s against the
+DARE. Each is first run to find the first iterate within 1e-6 relative error
+(``||P - P*||_F / ||P*||_F``), then timed (best of the repeats) with exactly that many
+iterations. The peer is python-control's ``lqr`` (``control.lqr``) on the same continuous
+problem when ``import control`` works, else scipy's ``solve_continuous_are``.
+Model-free methods also report the samples (transitions or trajectory segments) used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from bench.common import format_table, row
+from controllers.adp.basis import value_kernel
+from controllers.adp.continuous import ct_hdp_model, integral_rl, kleinman, linear_simulator
+from controllers.adp.discrete import (
+    dhp,
+    hdp_data,
+    linear_step,
+    policy_iteration,
+    q_learning,
+    value_iteration,
+)
+from plants.linear import POWER_PLANT_A as A
+from plants.linear import POWER_PLANT_B as B
+from plants.linear import zoh
+
+Q, R, TOL = np.eye(4), np.eye(1), 1e-6
+AD, BD = zoh(A, B, 0.1)
+K0 = np.zeros((1, 4))  # the open-loop plant is stable, so K = 0 stabilises
+X0 = np.array([1.0, 0.5, -0.5, 0.2])
+
+
+def _q_kernel(h: np.ndarray) -> np.ndarray:
+    return value_kernel(h, 4)
+
+
+def _half(w: np.ndarray) -> np.ndarray:  # DHP's costate critic W = 2P
+    return 0.5 * w
+
+
+def _algorithms() -> dict[str, tuple[Callable[[int], Any], str, Callable | None]]:
+    """name -> (run with n iterations, reference, iterate -> P); model-free ones report
+    samples."""
+    step = linear_step(AD, BD)
+    return {
+        "kleinman": (lambda n: kleinman(A, B, Q, R, K0, max_iter=n, tol=1e-300), "care",
+                     None),
+        "ct_hdp_model": (lambda n: ct_hdp_model(A, B, Q, R, 0.1, iterations=n), "care", None),
+        "integral_rl": (lambda n: integral_rl(linear_simulator(A, B), B, Q, R, X0,
+                                              updates=n, probing=0.5, seed=0), "care", None),
+        "value_iteration": (lambda n: value_iteration(AD, BD, Q, R, max_iter=n, tol=1e-300),
+                            "dare", None),
+        "policy_iteration": (lambda n: policy_iteration(AD, BD, Q, R, K0, max_iter=n,
+                                                        tol=1e-300), "dare", None),
+        "dhp": (lambda n: dhp(AD, BD, Q, R, max_iter=n, tol=1e-300), "dare", _half),
+        "hdp_data": (lambda n: hdp_data(step, BD, Q, R, max_iter=n, tol=1e-300), "dare",
+                     None),
+        "q_learning_value": (lambda n: q_learning(step, 4, 1, Q, R, max_iter=n, tol=1e-300),
+                             "dare", _q_kernel),
+        "q_learning_policy": (lambda n: q_learning(step, 4, 1, Q, R, k0=K0, scheme="policy",
+                                                   max_iter=n, tol=1e-300), "dare", _q_kernel),
+    }
+
+
+def _timed(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
+    best, out = np.inf, None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - start)
+    return best, out
+
+
+def peer() -> tuple[str, Callable[[], Any]]:
+    try:
+        import control
+    except ImportError:
+        return "scipy CARE", lambda: scipy.linalg.solve_continuous_are(A, B, Q, R)
+    return "python-control lqr", lambda: control.lqr(A, B, Q, R)
+
+
+def run(quick: bool = False) -> list[dict[str, Any]]:
+    """Bench rows (module docstring)."""
+    repeats = 1 if quick else 5
+    refs = {"care": scipy.linalg.solve_continuous_are(A, B, Q, R),
+            "dare": scipy.linalg.solve_discrete_are(AD, BD, Q, R)}
+    peer_name, peer_fn = peer()
+    peer_s, _ = _timed(peer_fn, 20)
+    rows = []
+    for name, (algorithm, ref, to_p) in _algorithms().items():
+        probe = algorithm(400)
+        errors = probe.history.relative_errors(refs[ref], to_p)
+        hits = np.flatnonzero(errors < TOL)
+        if not hits.size:
+            rows.append(row(f"adp/{name}/rel_err_at_cap", float(errors[-1]), "rel", "target",
+                            TOL))
+            continue
+        n = int(hits[0]) + 1
+        seconds, result = _timed(lambda a=algorithm, k=n: a(k), repeats)
+        rows.append(row(f"adp/{name}/seconds_to_1e-6", seconds, "s", peer_name, peer_s))
+        rows.append(row(f"adp/{name}/iterations_to_1e-6", n, "it", "Kleinman", 0.0))
+        samples = getattr(result, "samples", 0) or (15 * n if name == "integral_rl" else 0)
+        if samples:
+            rows.append(row(f"adp/{name}/samples_to_1e-6", samples, "samples", "unknowns",
+                            15 if name.startswith("q_learning") else 10))
+    kleinman_iters = next(r["value"] for r in rows
+                          if r["name"] == "adp/kleinman/iterations_to_1e-6")
+    for r in rows:
+        if r["peer"] == "Kleinman":
+            r["peer_value"] = kleinman_iters
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one timing repeat")
+    parser.add_argument("--json", action="store_true", help="print rows as JSON")
+    args = parser.parse_args(argv)
+    rows = run(args.quick)
+    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+
+
+if __name__ == "__main__":
+    main()
