@@ -9,14 +9,13 @@ written atomically (temporary file + rename).
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from identification.errors import IdentificationError
-from plants.trajectory import atomic_write, package_versions, write_json
+from plants.trajectory import load_arrays, package_versions, save_arrays
 
 
 @dataclasses.dataclass
@@ -71,23 +70,14 @@ class Dataset:
                 Dataset(self.u[k:], self.y[k:], self.dt, {**self.metadata, "part": "tail"}))
 
     def save(self, path: str | Path) -> Path:
-        path = Path(path).with_suffix(".npz")
         meta = {**self.metadata, "dt": self.dt, "samples": len(self),
                 "versions": self.metadata.get("versions", package_versions())}
-        text = json.dumps(meta, sort_keys=True, default=str)
-        atomic_write(path, lambda f: np.savez_compressed(
-            f, u=self.u, y=self.y, time=self.time, metadata=np.array(text)))
-        write_json(path.with_suffix(".json"), meta)
-        return path
+        return save_arrays(path, {"u": self.u, "y": self.y, "time": self.time}, meta)
 
     @classmethod
     def load(cls, path: str | Path) -> Dataset:
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"no dataset file {path}")
         try:
-            with np.load(path, allow_pickle=False) as z:
-                u, y, meta = z["u"], z["y"], json.loads(str(z["metadata"]))
-        except (KeyError, ValueError) as exc:
-            raise IdentificationError(f"{path} is not a dataset file: {exc}") from exc
-        return cls(u, y, float(meta["dt"]), meta)
+            arrays, meta = load_arrays(path, ("u", "y"), "dataset")
+        except ValueError as exc:
+            raise IdentificationError(str(exc)) from exc
+        return cls(arrays["u"], arrays["y"], float(meta["dt"]), meta)

@@ -16,14 +16,13 @@ Levenberg-Marquardt training live in :mod:`identification.training`.
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from identification.errors import IdentificationError
-from plants.trajectory import atomic_write, package_versions, write_json
+from plants.trajectory import load_arrays, package_versions, save_arrays
 
 
 @dataclasses.dataclass(frozen=True)
@@ -223,29 +222,20 @@ class NNARXModel:
             raise IdentificationError(f"model sample time {have_dt} s does not match {dt} s")
 
     def save(self, path: str | Path) -> Path:
-        """Write ``path`` (.npz: w1, w2, lags, scaling, metadata JSON) and ``.json``."""
-        path = Path(path).with_suffix(".npz")
+        """Write ``path`` (.npz: w1, w2, and the metadata with lags and scaling) and ``.json``."""
         meta = {**self.metadata, "lags": list(self.lags.as_tuple()),
                 "scaling": dataclasses.asdict(self.scaling), "hidden": self.n_hidden,
                 "n_weights": self.n_weights, "versions": package_versions()}
-        text = json.dumps(meta, sort_keys=True, default=str)
-        atomic_write(path, lambda f: np.savez(f, w1=self.w1, w2=self.w2,
-                                              metadata=np.array(text)))
-        write_json(path.with_suffix(".json"), meta)
-        return path
+        return save_arrays(path, {"w1": self.w1, "w2": self.w2}, meta, compress=False)
 
     @classmethod
     def load(cls, path: str | Path) -> NNARXModel:
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"no model file {path}")
         try:
-            with np.load(path, allow_pickle=False) as z:
-                w1, w2, meta = z["w1"], z["w2"], json.loads(str(z["metadata"]))
+            arrays, meta = load_arrays(path, ("w1", "w2"), "NNARX model")
             lags = Lags(*meta["lags"])
             scaling = Scaling(**meta["scaling"])
         except (KeyError, ValueError, TypeError) as exc:
             raise IdentificationError(f"{path} is not an NNARX model file: {exc}") from exc
         keep = {k: v for k, v in meta.items()
                 if k not in ("lags", "scaling", "hidden", "n_weights", "versions")}
-        return cls(lags, w1, w2, scaling, keep)
+        return cls(lags, arrays["w1"], arrays["w2"], scaling, keep)

@@ -73,26 +73,52 @@ class Trajectory:
             if values.dtype.kind == "f" and not np.all(np.isfinite(values)):
                 raise ValueError(f"trajectory field {name} holds NaN or inf; not saved")
         arrays.update({f"stats_{k}": v for k, v in self.stats.items()})
-        meta = json.dumps(self.metadata, indent=2, sort_keys=True, default=_json_default)
-        arrays["metadata"] = np.array(meta)
-        atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
-        atomic_write(path.with_suffix(".json"), lambda f: f.write(meta.encode()))
-        return path
+        return save_arrays(path, arrays, self.metadata)
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
         """Read a trajectory written by :meth:`save`."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"no trajectory file {path}")
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                fields = {name: z[name] for name in _ARRAYS}
-                stats = {k[6:]: z[k] for k in z.files if k.startswith("stats_")}
-                meta = json.loads(str(z["metadata"]))
-        except (KeyError, ValueError, OSError) as exc:
-            raise ValueError(f"{path} is not a plantlab trajectory: {exc}") from exc
-        return cls(**fields, stats=stats, metadata=meta)
+        arrays, meta = load_arrays(path, _ARRAYS, "trajectory")
+        stats = {k[6:]: v for k, v in arrays.items() if k.startswith("stats_")}
+        return cls(**{name: arrays[name] for name in _ARRAYS}, stats=stats, metadata=meta)
+
+
+def save_arrays(path: str | Path, arrays: dict[str, np.ndarray], metadata: dict[str, Any],
+                compress: bool = True) -> Path:
+    """Write ``path`` (.npz: the arrays plus ``metadata`` as a JSON string) and the same
+    metadata as ``.json`` beside it, each atomically; return the .npz path."""
+    path = Path(path).with_suffix(".npz")
+    text = json.dumps(metadata, indent=2, sort_keys=True, default=_json_default)
+    savez = np.savez_compressed if compress else np.savez
+    atomic_write(path, lambda f: savez(f, **arrays, metadata=np.array(text)))
+    atomic_write(path.with_suffix(".json"), lambda f: f.write(text.encode()))
+    return path
+
+
+def load_arrays(path: str | Path, required: tuple[str, ...], what: str
+                ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read a file written by :func:`save_arrays`: all arrays and the metadata.
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no such file.
+    ValueError
+        If it is not such a file or lacks one of the ``required`` arrays.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no {what} file {path}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files if k != "metadata"}
+            meta = json.loads(str(z["metadata"]))
+    except (KeyError, ValueError, OSError) as exc:
+        raise ValueError(f"{path} is not a plantlab {what} file: {exc}") from exc
+    missing = [k for k in required if k not in arrays]
+    if missing:
+        raise ValueError(f"{path} is not a plantlab {what} file: no {', '.join(missing)}")
+    return arrays, meta
 
 
 def atomic_write(path: Path, write: Any) -> None:
