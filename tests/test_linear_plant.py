@@ -1,0 +1,51 @@
+"""LinearPlant: exact zero-order hold, rollout like any plant, clear errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+
+from controllers.linear import LQR
+from plants.errors import PlantError
+from plants.linear import LinearPlant, f16_short_period, power_plant
+from plants.rollout import rollout
+
+
+def test_zoh_matches_integrating_the_ode():
+    p = power_plant(dt=0.1)
+    x0, u = np.array([1.0, -0.5, 0.2, 0.3]), np.array([0.7])
+    p.reset(x0)
+    x1 = p.step(u)[0]
+    sol = scipy.integrate.solve_ivp(lambda t, x: p.a @ x + p.b @ u, (0, 0.1), x0, rtol=1e-12,
+                                    atol=1e-12)
+    np.testing.assert_allclose(x1, sol.y[:, -1], atol=1e-9)
+
+
+def test_rollout_of_a_linear_plant_with_dlqr():
+    p = power_plant(dt=0.1)
+    c = LQR(p.ad, p.bd, np.eye(4), np.eye(1))
+    traj = rollout(p, c, None, 20.0, [1.0, 0.0, 0.0, 0.0])
+    assert traj.qpos.shape == (200, 0) and np.abs(traj.final_state).max() < 1e-3
+    ref = scipy.linalg.solve_discrete_are(p.ad, p.bd, np.eye(4), np.eye(1))
+    np.testing.assert_allclose(c.p, ref)
+
+
+def test_discrete_game_plant_and_saturation():
+    p = f16_short_period(u_limit=0.5)
+    _, applied, saturated = p.step([2.0], [0.1])
+    assert applied[0] == 0.5 and saturated[0]
+    np.testing.assert_allclose(p.state(), p.bd[:, 0] * 0.5 + p.ed[:, 0] * 0.1)
+
+
+def test_bad_input_refused():
+    with pytest.raises(PlantError, match="square"):
+        LinearPlant(np.zeros((2, 3)), np.zeros((2, 1)))
+    p = power_plant()
+    with pytest.raises(PlantError, match="finite"):
+        p.step([np.nan])
+    with pytest.raises(PlantError, match="shape"):
+        p.step([1.0, 2.0])
+    with pytest.raises(PlantError, match="dt"):
+        power_plant(dt=0.0)
