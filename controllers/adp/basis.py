@@ -4,14 +4,47 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
-from controllers.base import ControllerError
+from controllers.base import ControllerError, as_matrix
 
 
 class ADPError(ControllerError):
     """Bad ADP input: non-stabilising initial gain, rank-deficient data, infeasible gamma."""
+
+
+def as_adp_matrix(value: Any, shape: tuple[int, int], what: str) -> np.ndarray:
+    """:func:`controllers.base.as_matrix`, raising :class:`ADPError`."""
+    try:
+        return as_matrix(value, shape, what)
+    except ADPError:
+        raise
+    except ControllerError as exc:
+        raise ADPError(str(exc)) from exc
+
+
+def cost_weights(q: Any, r: Any, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Validated ``Q`` (n x n, symmetric PSD) and ``R`` (m x m, symmetric PD)."""
+    q, r = as_adp_matrix(q, (n, n), "Q"), as_adp_matrix(r, (m, m), "R")
+    if not (np.allclose(q, q.T) and np.allclose(r, r.T)):
+        raise ADPError("Q and R must be symmetric")
+    if np.linalg.eigvalsh(q).min() < -1e-12 * max(1.0, np.abs(q).max()):
+        raise ADPError("Q must be positive semi-definite")
+    if np.linalg.eigvalsh(r).min() <= 0:
+        raise ADPError("R must be positive definite")
+    return q, r
+
+
+def symmetrise(p: np.ndarray) -> np.ndarray:
+    """``(P + P') / 2``."""
+    return 0.5 * (p + p.T)
+
+
+def spectral_radius(a: np.ndarray) -> float:
+    """Largest eigenvalue modulus."""
+    return float(np.abs(np.linalg.eigvals(a)).max())
 
 
 def quadratic_basis(x: np.ndarray) -> np.ndarray:

@@ -23,9 +23,11 @@ import scipy.linalg
 from controllers.adp.basis import (
     ADPError,
     IterateHistory,
+    cost_weights,
     least_squares,
     quadratic_basis,
     symmetric_from_weights,
+    symmetrise,
 )
 from controllers.base import as_matrix
 
@@ -72,22 +74,8 @@ def _lq(a: Any, b: Any, q: Any, r: Any) -> tuple[np.ndarray, ...]:
     a = np.atleast_2d(np.asarray(a, dtype=float))
     n = a.shape[0]
     b = np.asarray(b, dtype=float).reshape(n, -1)
-    q, r = _weights(q, r, n, b.shape[1])
+    q, r = cost_weights(q, r, n, b.shape[1])
     return as_matrix(a, (n, n), "A"), as_matrix(b, b.shape, "B"), q, r
-
-
-def _weights(q: Any, r: Any, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """Validated ``Q`` (symmetric, n x n) and ``R`` (symmetric positive definite, m x m)."""
-    q, r = as_matrix(q, (n, n), "Q"), as_matrix(r, (m, m), "R")
-    if not (np.allclose(q, q.T) and np.allclose(r, r.T)):
-        raise ADPError("Q and R must be symmetric")
-    if np.linalg.eigvalsh(r)[0] <= 0:
-        raise ADPError("R must be positive definite")
-    return q, r
-
-
-def _sym(p: np.ndarray) -> np.ndarray:
-    return 0.5 * (p + p.T)
 
 
 def _hurwitz(a: np.ndarray) -> bool:
@@ -125,7 +113,7 @@ def interval_value(a_cl: np.ndarray, m: np.ndarray, t: float
     block[:n, :n], block[:n, n:], block[n:, n:] = -a_cl.T, m, a_cl
     e = scipy.linalg.expm(block * t)
     phi = e[n:, n:]
-    return phi, _sym(phi.T @ e[:n, n:])
+    return phi, symmetrise(phi.T @ e[:n, n:])
 
 
 def _converged(p_new: np.ndarray, p_old: np.ndarray, tol: float | None) -> bool:
@@ -172,7 +160,7 @@ def kleinman(a: Any, b: Any, q: Any, r: Any, k0: Any, tol: float = 1e-12,
                            f"eigenvalues with real part >= 0 (max "
                            f"{np.max(np.linalg.eigvals(a_k).real):.4g})" if i == 0 else
                            f"Kleinman iterate {i} lost stability (ill-conditioned problem)")
-        p = _sym(scipy.linalg.solve_continuous_lyapunov(a_k.T, -(q + k.T @ r @ k)))
+        p = symmetrise(scipy.linalg.solve_continuous_lyapunov(a_k.T, -(q + k.T @ r @ k)))
         k = np.linalg.solve(r, b.T @ p)
         history.append(p, care_residual(a, b, q, r, p), i)
         if i > 0 and _converged(p, history.iterates[-2], tol):
@@ -216,13 +204,13 @@ def ct_hdp_model(a: Any, b: Any, q: Any, r: Any, T: float, p0: Any = None,
     n = a.shape[0]
     if not T > 0:
         raise ADPError("CT HDP needs an update interval T > 0")
-    p = np.zeros((n, n)) if p0 is None else _sym(as_matrix(p0, (n, n), "P0"))
+    p = np.zeros((n, n)) if p0 is None else symmetrise(as_matrix(p0, (n, n), "P0"))
     history = IterateHistory()
     converged = False
     for i in range(iterations):
         k = np.linalg.solve(r, b.T @ p)
         phi, w = interval_value(a - b @ k, q + k.T @ r @ k, T)
-        p_new = _sym(w + phi.T @ p @ phi)
+        p_new = symmetrise(w + phi.T @ p @ phi)
         if not np.all(np.isfinite(p_new)):
             raise ADPError(f"CT HDP diverged at update {i + 1}; shorten T")
         history.append(p_new, care_residual(a, b, q, r, p_new), (i + 1) * T)
@@ -313,7 +301,7 @@ def integral_rl(simulate: Simulator, b: Any, q: Any, r: Any, x0: Any, T: float =
     n = x.size
     b = np.asarray(b, dtype=float).reshape(n, -1)
     b = as_matrix(b, b.shape, "B")
-    q, r = _weights(q, r, n, b.shape[1])
+    q, r = cost_weights(q, r, n, b.shape[1])
     stride = round(T / sample_dt)
     if not (sample_dt > 0 and stride >= 1 and np.isclose(stride * sample_dt, T)):
         raise ADPError(f"T = {T} must be a positive multiple of sample_dt = {sample_dt}")
@@ -321,7 +309,7 @@ def integral_rl(simulate: Simulator, b: Any, q: Any, r: Any, x0: Any, T: float =
         raise ADPError(f"need at least {n * (n + 1) // 2} segments per update for {n} "
                        f"states, got {segments_per_update}")
     rng = np.random.default_rng(seed)
-    p = np.zeros((n, n)) if p0 is None else _sym(as_matrix(p0, (n, n), "P0"))
+    p = np.zeros((n, n)) if p0 is None else symmetrise(as_matrix(p0, (n, n), "P0"))
     history = IterateHistory()
     converged = False
     duration = segments_per_update * T

@@ -33,12 +33,15 @@ from controllers.adp.basis import (
     ADPError,
     IterateHistory,
     RecursiveLeastSquares,
+    as_adp_matrix,
+    cost_weights,
     least_squares,
     quadratic_basis,
+    spectral_radius,
     symmetric_from_weights,
     weights_from_symmetric,
 )
-from controllers.base import Controller, ControllerError, as_matrix
+from controllers.base import Controller
 
 #: ``step(x, u) -> x_next``: one sample of the plant from state ``x`` under input ``u``
 StepFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -121,7 +124,7 @@ def linear_step(a: Any, b: Any) -> StepFunction:
     return lambda x, u: a @ x + b @ u
 
 
-def _input_matrix(b: Any) -> np.ndarray:
+def _inputas_adp_matrix(b: Any) -> np.ndarray:
     """``B`` as a finite (n, m) matrix (a vector is one input)."""
     b = np.asarray(b, dtype=float)
     b = b[:, None] if b.ndim == 1 else b
@@ -131,7 +134,7 @@ def _input_matrix(b: Any) -> np.ndarray:
 
 
 def _system(a: Any, b: Any) -> tuple[np.ndarray, np.ndarray]:
-    a, b = np.atleast_2d(np.asarray(a, dtype=float)), _input_matrix(b)
+    a, b = np.atleast_2d(np.asarray(a, dtype=float)), _inputas_adp_matrix(b)
     n = a.shape[0]
     if a.shape != (n, n) or b.shape[0] != n:
         raise ADPError(f"A must be square and B have {n} rows; got {a.shape} and {b.shape}")
@@ -140,35 +143,11 @@ def _system(a: Any, b: Any) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
-def _matrix(value: Any, shape: tuple[int, int], what: str) -> np.ndarray:
-    """:func:`controllers.base.as_matrix`, raising :class:`ADPError`."""
-    try:
-        return as_matrix(value, shape, what)
-    except ControllerError as exc:
-        raise ADPError(str(exc)) from exc
-
-
-def _weights(q: Any, r: Any, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """``Q`` (n x n, PSD) and ``R`` (m x m, PD) as matrices."""
-    q, r = _matrix(q, (n, n), "Q"), _matrix(r, (m, m), "R")
-    if not (np.allclose(q, q.T) and np.allclose(r, r.T)):
-        raise ADPError("Q and R must be symmetric")
-    if np.linalg.eigvalsh(q).min() < -1e-12 * max(1.0, np.abs(q).max()):
-        raise ADPError("Q must be positive semi-definite")
-    if np.linalg.eigvalsh(r).min() <= 0:
-        raise ADPError("R must be positive definite")
-    return q, r
-
-
 def _gain(k: Any, m: int, n: int, what: str = "K0") -> np.ndarray:
     k = np.zeros((m, n)) if k is None else np.atleast_2d(np.asarray(k, dtype=float))
     if k.shape != (m, n):
         raise ADPError(f"{what} must have shape {(m, n)}, got {k.shape}")
     return k
-
-
-def _spectral_radius(a: np.ndarray) -> float:
-    return float(np.abs(np.linalg.eigvals(a)).max())
 
 
 def _greedy_gain(a: np.ndarray, b: np.ndarray, p: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -217,9 +196,9 @@ def value_iteration(a: Any, b: Any, q: Any, r: Any, p0: Any = None, tol: float =
     ADPResult
     """
     a, b = _system(a, b)
-    n, (q, r) = b.shape[0], _weights(q, r, *b.shape)
+    n, (q, r) = b.shape[0], cost_weights(q, r, *b.shape)
     _check_iteration(tol, max_iter)
-    p = np.zeros((n, n)) if p0 is None else _matrix(p0, (n, n), "P0")
+    p = np.zeros((n, n)) if p0 is None else as_adp_matrix(p0, (n, n), "P0")
     history, converged, j = IterateHistory(), False, 0
     while not converged and j < max_iter:
         k = _greedy_gain(a, b, p, r)
@@ -256,12 +235,12 @@ def policy_iteration(a: Any, b: Any, q: Any, r: Any, k0: Any = None, tol: float 
         (numerical breakdown).
     """
     a, b = _system(a, b)
-    (n, m), (q, r) = b.shape, _weights(q, r, *b.shape)
+    (n, m), (q, r) = b.shape, cost_weights(q, r, *b.shape)
     _check_iteration(tol, max_iter)
     k = _gain(k0, m, n)
     history, converged, j, p = IterateHistory(), False, 0, np.zeros((n, n))
     while not converged and j < max_iter:
-        rho = _spectral_radius(a - b @ k)
+        rho = spectral_radius(a - b @ k)
         if rho >= 1:
             what = "K0" if j == 0 else f"K_{j}"
             raise ADPError(f"{what} is not stabilising: spectral radius of A - B K is "
@@ -306,9 +285,9 @@ def dhp(a: Any, b: Any, q: Any, r: Any, w0: Any = None, samples: int | None = No
         ``p = W / 2`` (symmetrised); the history holds ``W``.
     """
     a, b = _system(a, b)
-    n, (q, r) = b.shape[0], _weights(q, r, *b.shape)
+    n, (q, r) = b.shape[0], cost_weights(q, r, *b.shape)
     _check_iteration(tol, max_iter)
-    w = np.zeros((n, n)) if w0 is None else _matrix(w0, (n, n), "W0")
+    w = np.zeros((n, n)) if w0 is None else as_adp_matrix(w0, (n, n), "W0")
     x = x_scale * np.random.default_rng(seed).standard_normal((2 * n if samples is None
                                                                else samples, n))
     history, converged, j = IterateHistory(), False, 0
@@ -373,8 +352,8 @@ def hdp_data(step: StepFunction, b: Any, q: Any, r: Any,
     ADPError
         If the sampled states do not excite the quadratic basis (too few samples).
     """
-    b = _input_matrix(b)
-    (n, m), (q, r) = b.shape, _weights(q, r, *b.shape)
+    b = _inputas_adp_matrix(b)
+    (n, m), (q, r) = b.shape, cost_weights(q, r, *b.shape)
     _check_iteration(tol, max_iter)
     count = _samples(samples_per_iteration, n * (n + 1) // 2)
     p, k = np.zeros((n, n)), np.zeros((m, n))  # P_0 = 0 and its greedy gain
@@ -479,7 +458,7 @@ def q_learning(step: StepFunction, n: int, m: int, q: Any, r: Any, k0: Any = Non
     """
     if method not in ("batch", "rls") or scheme not in ("value", "policy"):
         raise ADPError(f"unknown method {method!r} or scheme {scheme!r}")
-    q, r = _weights(q, r, n, m)
+    q, r = cost_weights(q, r, n, m)
     _check_iteration(tol, max_iter)
     if probing < 0:
         raise ADPError("probing noise level must be >= 0")

@@ -26,9 +26,12 @@ import scipy.linalg
 from controllers.adp.basis import (
     ADPError,
     IterateHistory,
+    cost_weights,
     least_squares,
     quadratic_basis,
+    spectral_radius,
     symmetric_from_weights,
+    symmetrise,
 )
 from controllers.base import as_matrix
 
@@ -64,9 +67,7 @@ class GameResult:
 def _weights(q: Any, r: Any, n: int, m: int, nw: int, gamma: float
              ) -> tuple[np.ndarray, np.ndarray]:
     """Validated ``Q`` and the indefinite input weight ``diag(R, -gamma^2 I)``."""
-    q, r = as_matrix(q, (n, n), "Q"), as_matrix(r, (m, m), "R")
-    if not (np.allclose(q, q.T) and np.allclose(r, r.T)) or np.linalg.eigvalsh(r)[0] <= 0:
-        raise ADPError("Q must be symmetric and R symmetric positive definite")
+    q, r = cost_weights(q, r, n, m)
     if not (np.isfinite(gamma) and gamma > 0):
         raise ADPError(f"gamma must be a positive number, got {gamma}")
     rbar = np.zeros((m + nw, m + nw))
@@ -83,10 +84,6 @@ def _game(a: Any, b: Any, e: Any, q: Any, r: Any, gamma: float) -> tuple[np.ndar
     g = as_matrix(np.hstack([b, e]), (n, b.shape[1] + e.shape[1]), "[B E]")
     q, rbar = _weights(q, r, n, b.shape[1], e.shape[1], gamma)
     return as_matrix(a, (n, n), "A"), g, q, rbar, b.shape[1]
-
-
-def _sym(p: np.ndarray) -> np.ndarray:
-    return 0.5 * (p + p.T)
 
 
 def saddle(h: np.ndarray, n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -119,22 +116,18 @@ def saddle(h: np.ndarray, n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.nd
     if np.linalg.eigvalsh(h[n:n + m, n:n + m] - h_uw @ np.linalg.solve(h_ww, h_uw.T))[0] <= 0:
         raise ADPError("no saddle point: the control block of H is not positive definite")
     gains = np.linalg.solve(h[n:, n:], h[n:, :n])
-    return _sym(h[:n, :n] - h[:n, n:] @ gains), gains[:m], gains[m:]
+    return symmetrise(h[:n, :n] - h[:n, n:] @ gains), gains[:m], gains[m:]
 
 
 def game_kernel(a: np.ndarray, g: np.ndarray, q: np.ndarray, rbar: np.ndarray,
                 p: np.ndarray) -> np.ndarray:
     """``H(P) = diag(Q, Rbar) + [A G]' P [A G]`` with ``G = [B E]``, ``Rbar = diag(R, -g^2 I)``."""
     ag = np.hstack([a, g])
-    return _sym(scipy.linalg.block_diag(q, rbar) + ag.T @ p @ ag)
+    return symmetrise(scipy.linalg.block_diag(q, rbar) + ag.T @ p @ ag)
 
 
 def _relative_change(p_new: np.ndarray, p_old: np.ndarray) -> float:
     return float(np.linalg.norm(p_new - p_old) / max(np.linalg.norm(p_new), 1e-300))
-
-
-def _spectral_radius(a: np.ndarray) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(a))))
 
 
 def game_value_iteration(a: Any, b: Any, e: Any, q: Any, r: Any, gamma: float,
@@ -174,7 +167,7 @@ def game_value_iteration(a: Any, b: Any, e: Any, q: Any, r: Any, gamma: float,
     """
     a, g, q, rbar, m = _game(a, b, e, q, r, gamma)
     n = a.shape[0]
-    p = np.zeros((n, n)) if p0 is None else _sym(as_matrix(p0, (n, n), "P0"))
+    p = np.zeros((n, n)) if p0 is None else symmetrise(as_matrix(p0, (n, n), "P0"))
     history = IterateHistory()
     for j in range(max_iter):
         try:
@@ -190,7 +183,7 @@ def game_value_iteration(a: Any, b: Any, e: Any, q: Any, r: Any, gamma: float,
         raise ADPError(f"gamma = {gamma:.6g}: game value iteration did not converge in "
                        f"{max_iter} iterations (gamma at or below the achievable bound?)")
     _, k, l = saddle(game_kernel(a, g, q, rbar, p), n, m)
-    if max(_spectral_radius(a - g @ np.vstack([k, l])), _spectral_radius(a - g[:, :m] @ k)) >= 1:
+    if max(spectral_radius(a - g @ np.vstack([k, l])), spectral_radius(a - g[:, :m] @ k)) >= 1:
         raise ADPError(f"gamma = {gamma:.6g}: the game value iteration's limit is not "
                        "stabilising")
     return GameResult(p, k, l, history, True)
