@@ -124,7 +124,7 @@ def linear_step(a: Any, b: Any) -> StepFunction:
     return lambda x, u: a @ x + b @ u
 
 
-def _inputas_adp_matrix(b: Any) -> np.ndarray:
+def _input_matrix(b: Any) -> np.ndarray:
     """``B`` as a finite (n, m) matrix (a vector is one input)."""
     b = np.asarray(b, dtype=float)
     b = b[:, None] if b.ndim == 1 else b
@@ -134,7 +134,7 @@ def _inputas_adp_matrix(b: Any) -> np.ndarray:
 
 
 def _system(a: Any, b: Any) -> tuple[np.ndarray, np.ndarray]:
-    a, b = np.atleast_2d(np.asarray(a, dtype=float)), _inputas_adp_matrix(b)
+    a, b = np.atleast_2d(np.asarray(a, dtype=float)), _input_matrix(b)
     n = a.shape[0]
     if a.shape != (n, n) or b.shape[0] != n:
         raise ADPError(f"A must be square and B have {n} rows; got {a.shape} and {b.shape}")
@@ -352,7 +352,7 @@ def hdp_data(step: StepFunction, b: Any, q: Any, r: Any,
     ADPError
         If the sampled states do not excite the quadratic basis (too few samples).
     """
-    b = _inputas_adp_matrix(b)
+    b = _input_matrix(b)
     (n, m), (q, r) = b.shape, cost_weights(q, r, *b.shape)
     _check_iteration(tol, max_iter)
     count = _samples(samples_per_iteration, n * (n + 1) // 2)
