@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from controllers.adp.basis import ADPError, IterateHistory, least_squares
-from controllers.base import Controller, ControllerError, as_matrix
+from controllers.adp.basis import ADPError, IterateHistory, as_adp_matrix, least_squares
+from controllers.base import Controller
 from plants.nominal import ControlAffineModel
 
 StateCost = Callable[[np.ndarray], np.ndarray]
@@ -94,25 +94,18 @@ def polynomial_basis(n: int, degree: int = 2) -> PolynomialBasis:
 
 
 # ------------------------------------------------------------------------------ helpers
-def _as_adp_matrix(value: Any, shape: tuple[int, int], what: str) -> np.ndarray:
-    try:
-        return as_matrix(value, shape, what)
-    except ControllerError as exc:
-        raise ADPError(str(exc)) from exc
-
-
 def _state_cost(q: StateCost | Any, n: int) -> StateCost:
     """``q(x)`` for ``x`` of shape ``(K, n)``: a callable as given, or ``x'Qx``."""
     if callable(q):
         return q
-    qm = _as_adp_matrix(q, (n, n), "Q")
+    qm = as_adp_matrix(q, (n, n), "Q")
     if np.any(np.linalg.eigvalsh(0.5 * (qm + qm.T)) < 0):
         raise ADPError("Q must be positive semi-definite")
     return lambda x: np.einsum("ki,ij,kj->k", x, qm, x)
 
 
 def _input_weight(r: Any, m: int) -> np.ndarray:
-    rm = _as_adp_matrix(r, (m, m), "R")
+    rm = as_adp_matrix(r, (m, m), "R")
     if not np.allclose(rm, rm.T) or np.any(np.linalg.eigvalsh(rm) <= 0):
         raise ADPError("R must be symmetric positive definite")
     return rm
