@@ -6,13 +6,21 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from experiments import adp_mujoco, adp_power_plant, cartpole_lqr, pneumatic_nngpc, rehab_arm
+from experiments import (
+    adp_mujoco,
+    adp_power_plant,
+    cartpole_lqr,
+    pendulum_enmpc,
+    pneumatic_nngpc,
+    rehab_arm,
+)
 
 EXPERIMENTS: dict[str, Callable[..., dict[str, Any]]] = {
     "pneumatic-nngpc": pneumatic_nngpc.run,
     "rehab-arm": rehab_arm.run,
     "adp-power-plant": adp_power_plant.run,
     "adp-mujoco": adp_mujoco.run,
+    "pendulum-enmpc": pendulum_enmpc.run,
     "cartpole-lqr": cartpole_lqr.run,
 }
 #: experiments that take ``robustness=True`` (``plantlab run NAME --robustness``)
