@@ -1,8 +1,8 @@
 """Speed and scale benchmarks (tables and --json), each beside a peer.
 
 Suites: ``plants`` (:mod:`bench.plants`), ``identification`` (:mod:`bench.identification`),
-``nngpc`` (:mod:`bench.nngpc`), ``adp`` (:mod:`bench.adp`). ``plantlab bench`` runs them
-all.
+``nngpc`` (:mod:`bench.nngpc`), ``adp`` (:mod:`bench.adp`), ``enmpc`` (:mod:`bench.enmpc`).
+``plantlab bench`` runs them all.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import json
 def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
                plants: list[str] | None = None) -> list[dict]:
     """Run the named suites; print one table each (or all rows as one JSON list)."""
-    from bench import adp, common, identification, nngpc
+    from bench import adp, common, enmpc, identification, nngpc
     from bench import plants as plant_bench
 
     rows: list[dict] = []
@@ -22,6 +22,8 @@ def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
             part = plant_bench.run(quick, plants)
         elif suite == "identification":
             part = identification.run(quick)
+        elif suite == "enmpc":
+            part = enmpc.run(quick)
         elif suite == "adp":
             part = adp.run(quick)
         elif suite == "nngpc":

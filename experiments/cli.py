@@ -25,7 +25,7 @@ from plants.rollout import rollout
 from plants.trajectory import Trajectory, write_json
 from plants.video import write_video
 
-SUITES = ("plants", "identification", "nngpc", "adp")
+SUITES = ("plants", "identification", "nngpc", "adp", "enmpc")
 
 
 class UsageError(ValueError):
