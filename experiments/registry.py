@@ -10,6 +10,7 @@ from experiments import (
     adp_mujoco,
     adp_power_plant,
     cartpole_lqr,
+    omni_enmpc,
     pendulum_enmpc,
     pneumatic_nngpc,
     rehab_arm,
@@ -21,6 +22,7 @@ EXPERIMENTS: dict[str, Callable[..., dict[str, Any]]] = {
     "adp-power-plant": adp_power_plant.run,
     "adp-mujoco": adp_mujoco.run,
     "pendulum-enmpc": pendulum_enmpc.run,
+    "omni-enmpc": omni_enmpc.run,
     "cartpole-lqr": cartpole_lqr.run,
 }
 #: experiments that take ``robustness=True`` (``plantlab run NAME --robustness``)
