@@ -13,8 +13,6 @@ Model-free methods also report the samples (transitions or trajectory segments) 
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
 from collections.abc import Callable
 from typing import Any
@@ -22,7 +20,8 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from bench.common import format_table, row
+from bench.common import emit, row
+from bench.common import parser as bench_parser
 from controllers.adp.basis import value_kernel
 from controllers.adp.continuous import ct_hdp_model, integral_rl, kleinman, linear_simulator
 from controllers.adp.discrete import (
@@ -125,12 +124,9 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="one timing repeat")
-    parser.add_argument("--json", action="store_true", help="print rows as JSON")
+    parser = bench_parser(__doc__, "one timing repeat")
     args = parser.parse_args(argv)
-    rows = run(args.quick)
-    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+    emit(run(args.quick), args.json)
 
 
 if __name__ == "__main__":

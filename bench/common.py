@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+import json
 from typing import Any
 
 
@@ -22,3 +24,16 @@ def format_table(rows: list[dict[str, Any]]) -> str:
         lines.append(f"{r['name']:<{width}}  {r['value']:>12.5g}  {r['unit']:<9} "
                      f"{r['peer']:<{peer_width}} {r['peer_value']:>12.5g}  {ratio:>7.3g}")
     return "\n".join(lines)
+
+
+def parser(doc: str, quick_help: str) -> argparse.ArgumentParser:
+    """The options every benchmark script takes: ``--quick`` and ``--json``."""
+    p = argparse.ArgumentParser(description=doc.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help=quick_help)
+    p.add_argument("--json", action="store_true", help="print rows as JSON")
+    return p
+
+
+def emit(rows: list[dict[str, Any]], as_json: bool) -> None:
+    """Print the rows as a JSON list or as a table."""
+    print(json.dumps(rows, indent=2) if as_json else format_table(rows))

@@ -14,13 +14,12 @@ Not yet here: the omni robot and CasADi/IPOPT on the same finite-horizon problem
 
 from __future__ import annotations
 
-import argparse
-import json
 from typing import Any
 
 import numpy as np
 
-from bench.common import format_table, row
+from bench.common import emit, row
+from bench.common import parser as bench_parser
 from controllers.enmpc import (
     PENDULUM_X0,
     Budget,
@@ -77,12 +76,9 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer problems")
-    parser.add_argument("--json", action="store_true", help="print rows as JSON")
+    parser = bench_parser(__doc__, "fewer problems")
     args = parser.parse_args(argv)
-    rows = run(args.quick)
-    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+    emit(run(args.quick), args.json)
 
 
 if __name__ == "__main__":

@@ -23,8 +23,6 @@ Adam 1000) and times one repeat.
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -34,7 +32,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import plants  # noqa: E402
-from bench.common import format_table, row  # noqa: E402
+from bench.common import emit, row  # noqa: E402
+from bench.common import parser as bench_parser
 from identification.collect import collect  # noqa: E402
 from identification.dataset import Dataset  # noqa: E402
 from identification.nnarx import Lags, NNARXModel, Scaling  # noqa: E402
@@ -94,9 +93,7 @@ def run(quick: bool = False, data: Dataset | None = None, seed: int = 0) -> list
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="capped iterations, one repeat")
-    parser.add_argument("--json", action="store_true", help="print rows as JSON")
+    parser = bench_parser(__doc__, "capped iterations, one repeat")
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--data", type=Path, help="a Dataset .npz")
     source.add_argument("--synthetic", action="store_true",
@@ -108,8 +105,7 @@ def main(argv: list[str] | None = None) -> None:
         data = synthetic_data()
     else:
         data = pneumatic_data()
-    rows = run(args.quick, data)
-    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+    emit(run(args.quick, data), args.json)
 
 
 if __name__ == "__main__":

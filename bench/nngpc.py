@@ -31,7 +31,6 @@ integrating ARX (poles 0.995, 0.6, +/-0.67j; mildly saturating), 4 units are ran
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from collections.abc import Callable
@@ -40,6 +39,7 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
+from bench.common import parser as bench_parser
 from bench.common import row
 from controllers.nngpc import NNGPC, GPCCriterion
 from controllers.optim import LinearConstraints, minimize_bfgs
@@ -314,9 +314,7 @@ def run(quick: bool = False, model_path: str | None = None, synthetic: bool = Fa
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer problems")
-    parser.add_argument("--json", action="store_true", help="print rows as JSON")
+    parser = bench_parser(__doc__, "fewer problems")
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--model", help="NNARX model file (.npz)")
     source.add_argument("--synthetic", action="store_true",

@@ -20,8 +20,6 @@ The ratio column is value / peer value: >= 1 means a target is met.
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import time
 from collections.abc import Callable
@@ -33,7 +31,8 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import plants  # noqa: E402
-from bench.common import format_table, row  # noqa: E402
+from bench.common import emit, row  # noqa: E402
+from bench.common import parser as bench_parser
 from controllers import make_controller  # noqa: E402
 from controllers.registry import BASELINES, scenario  # noqa: E402
 from plants.batch import closed_loop_batch, open_loop_batch  # noqa: E402
@@ -140,13 +139,10 @@ def run(quick: bool = False, names: list[str] | None = None) -> list[dict[str, A
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="shorter runs")
-    parser.add_argument("--json", action="store_true", help="print rows as JSON")
+    parser = bench_parser(__doc__, "shorter runs")
     parser.add_argument("--plant", action="append", help="only these plants")
     args = parser.parse_args(argv)
-    rows = run(args.quick, args.plant)
-    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+    emit(run(args.quick, args.plant), args.json)
 
 
 if __name__ == "__main__":
