@@ -95,6 +95,10 @@ class CLFProblem:
         Euclidean input bound ``|u| <= u_bound`` (omni robot: 20).
     u_box : tuple of array_like, optional
         Box ``lo <= u <= hi`` (finite bounds). At most one of ``u_bound``, ``u_box``.
+    on_empty : {"raise", "steepest"}
+        Where ``K_V(x) ∩ U`` is empty: raise :class:`ControllerError` (default), or return
+        the point of ``U`` with the steepest decrease of ``V`` (``argmin_{u in U} a.u``) and
+        count the event in :attr:`empty_events`.
     """
 
     def __init__(
@@ -103,7 +107,12 @@ class CLFProblem:
         clf: QuadraticCLF,
         u_bound: float | None = None,
         u_box: tuple[Any, Any] | None = None,
+        on_empty: str = "raise",
     ) -> None:
+        if on_empty not in ("raise", "steepest"):
+            raise ControllerError(f"on_empty must be 'raise' or 'steepest', got {on_empty!r}")
+        self.on_empty = on_empty
+        self.empty_events = 0
         self.model = model
         self.clf = clf
         self.m = len(model.input_names)
@@ -196,7 +205,7 @@ class CLFProblem:
         Raises
         ------
         ControllerError
-            If ``{a.u <= b} ∩ U`` is empty.
+            If ``{a.u <= b} ∩ U`` is empty (unless ``on_empty="steepest"``).
         """
         a = np.asarray(a, dtype=float)
         xi = np.asarray(xi, dtype=float)
@@ -205,94 +214,30 @@ class CLFProblem:
                 f"xi must have shape ({self.m},) or (B, {self.m}), got {xi.shape}"
             )
         batch = np.atleast_2d(xi)
-        aa = float(a @ a)
-        if aa <= _A_ZERO:
-            if b < 0:
-                raise ControllerError(
-                    f"admissible set K_V(x) ∩ U is empty (V_x g = 0, V_x f + sigma = {-b:.3g} > 0)"
-                )
-            out = self._project_u(batch)
-        elif self.u_box is not None:
-            out = np.stack([self._halfspace_box(a, b, row) for row in batch])
-        elif self.u_bound is not None:
-            out = self._halfspace_ball(a, b, aa, batch)
-        else:
-            excess = np.maximum(batch @ a - b, 0.0)
-            out = batch - np.outer(excess / aa, a)
+        rows = batch.shape[0]
+        out, _ = self.project_rows(np.broadcast_to(a, batch.shape), np.full(rows, float(b)),
+                                   batch)
         return out.reshape(xi.shape)
 
-    def _project_u(self, u: np.ndarray) -> np.ndarray:
-        """Projection of the rows of ``u`` onto ``U``."""
-        if self.u_box is not None:
-            return np.clip(u, *self.u_box)
-        if self.u_bound is not None:
-            norm = np.linalg.norm(u, axis=-1, keepdims=True)
-            return u * np.minimum(1.0, self.u_bound / np.maximum(norm, 1e-300))
-        return u.copy()
+    def project_rows(
+        self, a: np.ndarray, b: np.ndarray, xi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Row ``i`` of ``xi (B, m)`` projected onto ``{u : a_i.u <= b_i} ∩ U``.
 
-    def _halfspace_ball(self, a: np.ndarray, b: float, aa: float, xi: np.ndarray) -> np.ndarray:
-        """Rows of ``xi`` projected onto ``{a.u <= b} ∩ {|u| <= R}``.
-
-        With ``R = u_bound``: nonempty iff ``b >= -R |a|``. If the ball projection lies in
-        the halfspace, or the halfspace projection lies in the ball, that point is the
-        answer. Otherwise both constraints are active: the answer lies on the sphere
-        ``{a.u = b, |u| = R}`` with centre ``c = b a / |a|^2`` and radius
-        ``r = sqrt(R^2 - |c|^2)`` in the hyperplane, and minimising ``|u - xi|`` there means
-        maximising ``u.xi``: ``u = c + r w / |w|`` with ``w`` the part of ``xi``
-        orthogonal to ``a`` (any unit ``w`` ⊥ ``a`` if that part vanishes).
+        See :func:`project_rows`; empty sets raise or are counted per :attr:`on_empty`.
+        Returns the projections and the boolean mask of rows whose set was empty.
         """
-        radius = self.u_bound
-        norm_a = np.sqrt(aa)
-        if b < -radius * norm_a * (1.0 + 1e-12):
-            raise ControllerError(
-                f"admissible set K_V(x) ∩ U is empty: min over |u| <= {radius:g} of "
-                f"V_x g u = {-radius * norm_a:.6g} > {b:.6g} = -sigma - V_x f"
-            )
-        ball = self._project_u(xi)
-        half = xi - np.outer(np.maximum(xi @ a - b, 0.0) / aa, a)
-        out = np.where((ball @ a <= b)[:, None], ball, half)
-        both = (ball @ a > b) & (np.linalg.norm(half, axis=1) > radius)
-        if np.any(both):
-            centre = (b / aa) * a
-            r = np.sqrt(max(radius**2 - b * b / aa, 0.0))
-            w = xi[both] - np.outer(xi[both] @ a / aa, a)
-            wn = np.linalg.norm(w, axis=1)
-            small = wn <= 1e-12 * np.maximum(np.linalg.norm(xi[both], axis=1), 1.0)
-            if np.any(small):
-                w[small] = _orthogonal_unit(a)
-                wn[small] = 1.0
-            out[both] = centre + r * w / wn[:, None]
-        return out
-
-    def _halfspace_box(self, a: np.ndarray, b: float, xi: np.ndarray) -> np.ndarray:
-        """``xi`` projected onto ``{a.u <= b} ∩ [lo, hi]``.
-
-        KKT: ``u(lam) = clip(xi - lam a, lo, hi)`` with the halfspace multiplier
-        ``lam >= 0``; ``phi(lam) = a.u(lam)`` is nonincreasing and piecewise linear with
-        breakpoints where a coordinate reaches a bound, so the root of ``phi(lam) = b``
-        is found exactly by evaluating ``phi`` at the sorted breakpoints and solving the
-        linear piece that brackets ``b``.
-        """
-        lo, hi = self.u_box
-        u0 = np.clip(xi, lo, hi)
-        if a @ u0 <= b:
-            return u0
-        if np.sum(np.minimum(a * lo, a * hi)) > b + 1e-12 * (1.0 + abs(b)):
-            raise ControllerError(
-                "admissible set K_V(x) ∩ U is empty: min over the input box of V_x g u "
-                f"= {np.sum(np.minimum(a * lo, a * hi)):.6g} > {b:.6g} = -sigma - V_x f"
-            )
-        nz = a != 0
-        breaks = np.concatenate([(xi[nz] - lo[nz]) / a[nz], (xi[nz] - hi[nz]) / a[nz]])
-        breaks = np.unique(np.concatenate([[0.0], breaks[breaks > 0]]))
-        u = np.clip(xi[None, :] - breaks[:, None] * a[None, :], lo, hi)
-        phi = u @ a
-        k = int(np.searchsorted(-phi, -b, side="left"))  # first breakpoint with phi <= b
-        if k == breaks.size:  # b equals the box minimum up to the emptiness tolerance
-            return u[-1]
-        l0, l1, p0, p1 = breaks[k - 1], breaks[k], phi[k - 1], phi[k]
-        lam = l1 if p0 == p1 else l0 + (p0 - b) * (l1 - l0) / (p0 - p1)
-        return np.clip(xi - lam * a, lo, hi)
+        out, empty = project_rows(a, b, xi, self.u_bound, self.u_box)
+        if np.any(empty):
+            if self.on_empty == "raise":
+                i = int(np.argmax(empty))
+                raise ControllerError(
+                    f"admissible set K_V(x) ∩ U is empty: min over U of V_x g u = "
+                    f"{_min_over_u(a[i], self.u_bound, self.u_box):.6g} > {b[i]:.6g} "
+                    "= -sigma - V_x f"
+                )
+            self.empty_events += int(np.sum(empty))
+        return out, empty
 
     # ------------------------------------------------------------------ laws
     def gpmn(self, x: np.ndarray, xi: np.ndarray) -> np.ndarray:
@@ -364,6 +309,140 @@ class CLFProblem:
             "u_bound": self.u_bound,
             "u_box": None if self.u_box is None else [v.tolist() for v in self.u_box],
         }
+
+
+def project_rows(
+    a: np.ndarray, b: np.ndarray, xi: np.ndarray, u_bound: float | None = None,
+    u_box: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Row ``i`` of ``xi (B, m)`` projected exactly onto ``{u : a_i.u <= b_i} ∩ U``.
+
+    ``U`` is everything, the ball ``|u| <= u_bound`` or the box ``u_box = (lo, hi)``.
+
+    - no ``U``: ``u = xi - max(a.xi - b, 0) a / |a|^2``;
+    - ball: if the ball projection lies in the halfspace, or the halfspace projection in
+      the ball, that point; otherwise both are active and the answer lies on the sphere
+      ``{a.u = b, |u| = R}`` (centre ``c = b a/|a|^2``, radius ``sqrt(R^2 - |c|^2)`` in
+      the hyperplane): ``u = c + r w/|w|`` with ``w`` the part of ``xi`` orthogonal to ``a``;
+    - box: an interval for one input; for several, the exact KKT multiplier search of
+      :func:`_halfspace_box`.
+
+    Where the set is empty (``b_i < min_{u in U} a_i.u``) row ``i`` gets the point of
+    ``U`` minimising ``a_i.u`` (the steepest decrease of ``V``) and is flagged.
+
+    Returns
+    -------
+    u : ndarray, shape (B, m)
+    empty : ndarray of bool, shape (B,)
+    """
+    a, b, xi = (np.asarray(v, dtype=float) for v in (a, b, xi))
+    aa = np.sum(a * a, axis=1)
+    flat = aa <= _A_ZERO
+    safe = np.where(flat, 1.0, aa)
+    empty = b < _min_over_u_rows(a, u_bound, u_box) - 1e-12 * (1.0 + np.abs(b))
+    if u_bound is not None:
+        out = _halfspace_ball(a, b, aa, safe, xi, u_bound)
+    elif u_box is not None and xi.shape[1] == 1:
+        out = _halfspace_interval(a[:, 0], b, xi[:, 0], *u_box)[:, None]
+    elif u_box is not None:
+        out = np.stack([_halfspace_box(ar, br, xr, *u_box) if not (e or f)
+                        else np.clip(xr, *u_box)
+                        for ar, br, xr, e, f in zip(a, b, xi, empty, flat, strict=True)])
+    else:
+        excess = np.maximum(np.sum(xi * a, axis=1) - b, 0.0)
+        out = xi - np.where(flat, 0.0, excess / safe)[:, None] * a
+    if np.any(empty):
+        out[empty] = _steepest(a[empty], xi[empty], u_bound, u_box)
+    return out, empty
+
+
+def _min_over_u(a: np.ndarray, u_bound: float | None, u_box) -> float:
+    """``min_{u in U} a.u`` for one ``a``."""
+    return float(_min_over_u_rows(np.atleast_2d(a), u_bound, u_box)[0])
+
+
+def _min_over_u_rows(a: np.ndarray, u_bound: float | None, u_box) -> np.ndarray:
+    """``min_{u in U} a_i.u`` per row (``-inf`` without ``U`` unless ``a_i = 0``)."""
+    if u_bound is not None:
+        return -u_bound * np.sqrt(np.sum(a * a, axis=1))
+    if u_box is not None:
+        return np.sum(np.minimum(a * u_box[0], a * u_box[1]), axis=1)
+    return np.where(np.sum(a * a, axis=1) <= _A_ZERO, 0.0, -np.inf)
+
+
+def _steepest(a: np.ndarray, xi: np.ndarray, u_bound: float | None, u_box) -> np.ndarray:
+    """``argmin_{u in U} a_i.u`` per row (``xi`` projected onto ``U`` where ``a_i = 0``)."""
+    norm = np.sqrt(np.sum(a * a, axis=1, keepdims=True))
+    if u_bound is not None:
+        return np.where(norm > 0, -u_bound * a / np.where(norm > 0, norm, 1.0),
+                        _into_ball(xi, u_bound))
+    if u_box is not None:
+        return np.where(a > 0, u_box[0], np.where(a < 0, u_box[1], np.clip(xi, *u_box)))
+    return xi.copy()
+
+
+def _into_ball(u: np.ndarray, radius: float) -> np.ndarray:
+    norm = np.linalg.norm(u, axis=-1, keepdims=True)
+    return u * np.minimum(1.0, radius / np.maximum(norm, 1e-300))
+
+
+def _halfspace_ball(a: np.ndarray, b: np.ndarray, aa: np.ndarray, safe: np.ndarray,
+                    xi: np.ndarray, radius: float) -> np.ndarray:
+    """Rows of ``xi`` onto ``{a_i.u <= b_i} ∩ {|u| <= radius}`` (nonempty rows)."""
+    ball = _into_ball(xi, radius)
+    excess = np.maximum(np.sum(xi * a, axis=1) - b, 0.0)
+    half = xi - np.where(aa > _A_ZERO, excess / safe, 0.0)[:, None] * a
+    ball_ok = np.sum(ball * a, axis=1) <= b
+    out = np.where(ball_ok[:, None], ball, half)
+    both = ~ball_ok & (np.linalg.norm(half, axis=1) > radius)
+    if np.any(both):
+        ab, bb, sb, xb = a[both], b[both], safe[both], xi[both]
+        centre = (bb / sb)[:, None] * ab
+        r = np.sqrt(np.maximum(radius**2 - bb * bb / sb, 0.0))
+        w = xb - (np.sum(xb * ab, axis=1) / sb)[:, None] * ab
+        wn = np.linalg.norm(w, axis=1)
+        small = wn <= 1e-12 * np.maximum(np.linalg.norm(xb, axis=1), 1.0)
+        if np.any(small):
+            w[small] = [_orthogonal_unit(row) for row in ab[small]]
+            wn[small] = 1.0
+        out[both] = centre + r[:, None] * w / wn[:, None]
+    return out
+
+
+def _halfspace_interval(a: np.ndarray, b: np.ndarray, xi: np.ndarray, lo: np.ndarray,
+                        hi: np.ndarray) -> np.ndarray:
+    """One input: ``xi`` clipped to ``[lo, hi] ∩ {a u <= b}`` (an interval) per row."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        edge = b / a
+    upper = np.where(a > 0, np.minimum(hi[0], edge), hi[0])
+    lower = np.where(a < 0, np.maximum(lo[0], edge), lo[0])
+    return np.clip(xi, lower, np.maximum(lower, upper))
+
+
+def _halfspace_box(a: np.ndarray, b: float, xi: np.ndarray, lo: np.ndarray,
+                   hi: np.ndarray) -> np.ndarray:
+    """``xi`` projected onto ``{a.u <= b} ∩ [lo, hi]`` (a nonempty set).
+
+    KKT: ``u(lam) = clip(xi - lam a, lo, hi)`` with the halfspace multiplier
+    ``lam >= 0``; ``phi(lam) = a.u(lam)`` is nonincreasing and piecewise linear with
+    breakpoints where a coordinate reaches a bound, so the root of ``phi(lam) = b``
+    is found exactly by evaluating ``phi`` at the sorted breakpoints and solving the
+    linear piece that brackets ``b``.
+    """
+    u0 = np.clip(xi, lo, hi)
+    if a @ u0 <= b:
+        return u0
+    nz = a != 0
+    breaks = np.concatenate([(xi[nz] - lo[nz]) / a[nz], (xi[nz] - hi[nz]) / a[nz]])
+    breaks = np.unique(np.concatenate([[0.0], breaks[breaks > 0]]))
+    u = np.clip(xi[None, :] - breaks[:, None] * a[None, :], lo, hi)
+    phi = u @ a
+    k = int(np.searchsorted(-phi, -b, side="left"))  # first breakpoint with phi <= b
+    if k == breaks.size:  # b equals the box minimum up to the emptiness tolerance
+        return u[-1]
+    l0, l1, p0, p1 = breaks[k - 1], breaks[k], phi[k - 1], phi[k]
+    lam = l1 if p0 == p1 else l0 + (p0 - b) * (l1 - l0) / (p0 - p1)
+    return np.clip(xi - lam * a, lo, hi)
 
 
 def _orthogonal_unit(a: np.ndarray) -> np.ndarray:

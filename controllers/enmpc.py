@@ -40,7 +40,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from controllers.base import Controller, ControllerError, as_matrix
-from controllers.clf import CLFProblem, QuadraticCLF
+from controllers.clf import CLFProblem, QuadraticCLF, project_rows
 from controllers.guides import BernsteinGuide
 from plants.cartpole import CartPoleParams, pendulum_model
 from plants.nominal import ControlAffineModel
@@ -166,19 +166,15 @@ class QuadraticStageCost:
 class BatchGPMN:
     """The GPMN law of a :class:`controllers.clf.CLFProblem` for a batch of states.
 
-    Closed form of the projection of ``xi`` onto ``K_V = {u: a.u <= b}``; a single input
-    with a box or ball ``U`` is handled exactly (projection onto an interval; where
-    ``K_V ∩ U`` is empty the nearest end of ``U`` is returned, where ``problem.gpmn``
-    raises). Other input constraints fall back to ``problem.gpmn`` row by row.
+    ``K_V = {u: a.u <= b}`` row by row and the exact projection
+    :meth:`controllers.clf.CLFProblem.project_rows`.
     """
 
-    def __init__(self, problem, dynamics: BatchDynamics, n: int) -> None:
+    def __init__(self, problem: CLFProblem, dynamics: BatchDynamics, n: int) -> None:
         self.problem = problem
         self.dynamics = dynamics
         self.grad = vectorise(problem.clf.gradient, n)
         self.sigma = vectorise(problem.clf.sigma, n)
-        self.box = _input_box(problem) if problem.m == 1 else None
-        self.rowwise = problem.m > 1 and (problem.u_box is not None or problem.u_bound is not None)
 
     def constraint(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(f, g, a, b)`` at ``x (B, n)``: dynamics and ``K_V = {u: a.u <= b}``."""
@@ -188,31 +184,10 @@ class BatchGPMN:
         b = -self.sigma(x).reshape(-1) - np.sum(vx * f, axis=1)
         return f, g, a, b
 
-    def project(self, x: np.ndarray, a: np.ndarray, b: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        """Projection of ``xi (B, m)`` onto ``K_V(x) ∩ U`` for each row."""
-        if self.rowwise:
-            return np.stack([self.problem.gpmn(xr, xir) for xr, xir in zip(x, xi, strict=True)])
-        if self.box is None:
-            excess = np.maximum(np.sum(a * xi, axis=1) - b, 0.0)
-            aa = np.sum(a * a, axis=1)
-            step = np.divide(excess, aa, out=np.zeros_like(aa), where=aa > 0)
-            return xi - step[:, None] * a
-        lo, hi = self.box
-        a1 = a[:, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            edge = b / a1
-        upper = np.where(a1 > 0, np.minimum(hi[0], edge), hi[0])
-        lower = np.where(a1 < 0, np.maximum(lo[0], edge), lo[0])
-        return np.clip(xi[:, 0], lower, np.maximum(lower, upper))[:, None]
-
-
-def _input_box(problem) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(lo, hi)`` of a single input's constraint (box or ball), ``None`` if unconstrained."""
-    if problem.u_box is not None:
-        return problem.u_box
-    if problem.u_bound is not None:
-        return np.array([-problem.u_bound]), np.array([problem.u_bound])
-    return None
+    def project(self, a: np.ndarray, b: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """Projection of ``xi (B, m)`` onto ``K_V(x) ∩ U`` for each row (in predictions an
+        empty set gives the steepest-decrease point of ``U`` and is not counted)."""
+        return project_rows(a, b, xi, self.problem.u_bound, self.problem.u_box)[0]
 
 
 def pair_guide(guide, n: int) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
@@ -612,7 +587,7 @@ class ENMPC(IntervalPolicy):
         with np.errstate(all="ignore"):
             for _ in range(self.horizon):
                 f, g, a, b = self.batch.constraint(x)
-                u = self.batch.project(x, a, b, self.xi(x, thetas))
+                u = self.batch.project(a, b, self.xi(x, thetas))
                 cost += self.T_o * self.stage_cost(x, u)
                 x = x + self.T_o * (f + np.einsum("bnm,bm->bn", g, u))
             d = thetas - self.theta
@@ -696,7 +671,7 @@ class PrimbsRHC(IntervalPolicy):
         with np.errstate(all="ignore"):
             for i in range(self.horizon):
                 f, g, a, b = self.batch.constraint(x)
-                u = self.batch.project(x, a, b, seqs[:, i])
+                u = self.batch.project(a, b, seqs[:, i])
                 u0 = u if i == 0 else u0
                 cost += self.interval * self.stage_cost(x, u)
                 x = x + self.interval * (f + np.einsum("bnm,bm->bn", g, u))
@@ -735,6 +710,9 @@ class ClosedLoopResult:
         Whether ``|x| < tol`` was reached.
     times, states : np.ndarray
         Sample times and model states.
+    inputs : np.ndarray
+        The law's input at each sample time (row ``k`` applies from ``times[k]``; the
+        last row repeats the one before, as no step follows the final state).
     opt_ms, evaluations : np.ndarray
         Per-optimisation wall time and cost evaluations (empty for PMN).
     """
@@ -744,6 +722,7 @@ class ClosedLoopResult:
     converged: bool
     times: np.ndarray
     states: np.ndarray
+    inputs: np.ndarray
     opt_ms: np.ndarray
     evaluations: np.ndarray
 
@@ -779,12 +758,12 @@ def closed_loop_cost(
     model = policy.model
     x = np.asarray(x0, float).copy()
 
-    def rhs(z: np.ndarray) -> np.ndarray:
+    def rhs(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         u = policy.law(z[:-1])
-        return np.append(model(z[:-1], u), stage_cost(z[:-1], u))
+        return np.append(model(z[:-1], u), stage_cost(z[:-1], u)), u
 
     z, t = np.append(x, 0.0), 0.0
-    times, states, opt_ms, evals = [0.0], [x.copy()], [], []
+    times, states, inputs, opt_ms, evals = [0.0], [x.copy()], [], [], []
     steps = round(t_final / h)
     converged = False
     for k in range(steps):
@@ -796,20 +775,39 @@ def closed_loop_cost(
             if "opt_ms" in policy.last:
                 opt_ms.append(policy.last["opt_ms"])
                 evals.append(policy.last["evaluations"])
-        k1 = rhs(z)
-        k2 = rhs(z + 0.5 * h * k1)
-        k3 = rhs(z + 0.5 * h * k2)
-        k4 = rhs(z + h * k3)
+        k1, u = rhs(z)
+        inputs.append(u)
+        k2 = rhs(z + 0.5 * h * k1)[0]
+        k3 = rhs(z + 0.5 * h * k2)[0]
+        k4 = rhs(z + h * k3)[0]
         z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         t = (k + 1) * h
         times.append(t)
         states.append(z[:-1].copy())
     else:
         converged = bool(np.linalg.norm(z[:-1]) < tol)
+    inputs.append(inputs[-1] if inputs else policy.law(z[:-1]))
     return ClosedLoopResult(
-        float(z[-1]), t, converged, np.array(times), np.array(states),
+        float(z[-1]), t, converged, np.array(times), np.array(states), np.array(inputs),
         np.array(opt_ms), np.array(evals),
     )
+
+
+def trajectory_cost(
+    traj, model: ControlAffineModel,
+    stage_cost: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    input_scale: np.ndarray | float = 1.0,
+) -> float:
+    """Physics-mode ``J = sum_k l(x_k, u_k) dt`` of a :class:`plants.trajectory.Trajectory`.
+
+    The plant states are mapped to the model's coordinates with
+    ``model.from_plant_state`` and the applied inputs multiplied by ``input_scale`` (e.g.
+    ``1 / inertia`` to express torques as the model's accelerations); left Riemann sum
+    with the trajectory's sample time, the same quadrature as a ZOH loop.
+    """
+    x = np.stack([np.asarray(model.from_plant_state(s), float) for s in traj.state])
+    u = np.asarray(traj.u_applied, float) * input_scale
+    return float(np.sum(stage_cost(x, u)) * traj.dt)
 
 
 # ---------------------------------------------------------------- pendulum (SPEC Ex. 1)

@@ -20,13 +20,11 @@ continuous state feedback, the cost as an extra RK4 state, stop at ``|x| < 1e-3`
   default CMA-ES step (10) and bound (100) saturate the guide and never beat theta = 0;
   ``T = 2, 3`` with ``sigma0 = 0.5``, ``|theta| <= 10`` beat FL and the document.
 
-Adapters (not copies of the simulator): :func:`omni_batch_dynamics` batches the printed
-model (checked against it on random states at construction), :class:`BallGPMN` projects a
-batch of guide values onto ``K_V(x) ∩ {|u| <= 20}`` in closed form (``BatchGPMN`` falls back
-to a Python loop for several inputs with a ball), and :class:`OmniENMPC` applies that same
-projection in the closed loop. Where ``K_V(x) ∩ U`` is empty (the CLF decrease cannot be met
+:func:`omni_batch_dynamics` batches the printed model (checked against it on random
+states at construction). Where ``K_V(x) ∩ U`` is empty (the CLF decrease cannot be met
 within the ball) the law returns the ball point with the steepest decrease of ``V``,
-``-20 a/|a|``, and the event is counted (``infeasible_steps``).
+``-20 a/|a|`` (``CLFProblem(on_empty="steepest")``), and the event is counted
+(``infeasible_steps``).
 """
 
 from __future__ import annotations
@@ -39,7 +37,6 @@ import numpy as np
 from controllers.clf import CLFProblem, QuadraticCLF
 from controllers.enmpc import (
     ENMPC,
-    BatchGPMN,
     Budget,
     CMAESOptimiser,
     IntervalPolicy,
@@ -111,80 +108,6 @@ def omni_batch_dynamics(coupling_sign: float = 1.0):
     return dyn
 
 
-def project_ball(a: np.ndarray, b: np.ndarray, xi: np.ndarray, radius: float):
-    """Rows of ``xi (B, m)`` projected onto ``{a_i.u <= b_i} ∩ {|u| <= radius}``.
-
-    Same closed form as ``CLFProblem._halfspace_ball``, row-wise ``a, b``. Where the set is
-    empty, ``-radius a/|a|``. Returns ``(u, infeasible (B,) bool)``.
-    """
-    aa = np.sum(a * a, axis=1)
-    na = np.sqrt(aa)
-    safe = np.where(aa > 1e-30, aa, 1.0)
-    norm = np.linalg.norm(xi, axis=1, keepdims=True)
-    ball = xi * np.minimum(1.0, radius / np.maximum(norm, 1e-300))
-    excess = np.maximum(np.sum(xi * a, axis=1) - b, 0.0)
-    half = xi - (np.where(aa > 1e-30, excess / safe, 0.0))[:, None] * a
-    ok_ball = np.sum(ball * a, axis=1) <= b
-    out = np.where(ok_ball[:, None], ball, half)
-    both = ~ok_ball & (np.linalg.norm(half, axis=1) > radius)
-    centre = (b / safe)[:, None] * a
-    r = np.sqrt(np.maximum(radius**2 - b * b / safe, 0.0))
-    w = xi - (np.sum(xi * a, axis=1) / safe)[:, None] * a
-    wn = np.linalg.norm(w, axis=1)
-    w = np.where((wn > 1e-12)[:, None], w / np.maximum(wn, 1e-300)[:, None],
-                 _orthogonal(a))
-    out = np.where(both[:, None], centre + r[:, None] * w, out)
-    infeasible = (aa > 1e-30) & (b < -radius * na * (1.0 + 1e-12))
-    steep = -radius * a / np.where(na > 0, na, 1.0)[:, None]
-    out = np.where(infeasible[:, None], steep, out)
-    return out, infeasible
-
-
-def _orthogonal(a: np.ndarray) -> np.ndarray:
-    """A unit vector orthogonal to each row of ``a`` (for the degenerate ``w = 0``)."""
-    e = np.zeros_like(a)
-    e[np.arange(a.shape[0]), np.argmin(np.abs(a), axis=1)] = 1.0
-    aa = np.maximum(np.sum(a * a, axis=1, keepdims=True), 1e-300)
-    v = e - (np.sum(e * a, axis=1, keepdims=True) / aa) * a
-    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
-
-
-class BallGPMN(BatchGPMN):
-    """:class:`BatchGPMN` with the closed-form halfspace ∩ ball projection for ``m > 1``."""
-
-    def __init__(self, problem: CLFProblem, dynamics, n: int) -> None:
-        super().__init__(problem, dynamics, n)
-        self.rowwise = False
-
-    def project(self, x, a, b, xi):
-        """See :func:`project_ball`."""
-        return project_ball(a, b, xi, self.problem.u_bound)[0]
-
-
-class OmniENMPC(ENMPC):
-    """:class:`ENMPC` whose applied law uses :func:`project_ball` (never raises)."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.batch = BallGPMN(self.problem, self.batch.dynamics, self.n)
-        self.infeasible = 0
-        self.max_norm = 0.0
-
-    def reset(self) -> None:
-        """Also clears the counters."""
-        super().reset()
-        self.infeasible, self.max_norm = 0, 0.0
-
-    def law(self, x: np.ndarray) -> np.ndarray:
-        """GPMN law with the current ``theta`` (records max ``|u|`` and infeasible calls)."""
-        xb = np.asarray(x, float)[None]
-        _, _, a, b = self.batch.constraint(xb)
-        u, bad = project_ball(a, b, self.guide(xb, self.theta), self.problem.u_bound)
-        self.infeasible += int(bad[0])
-        self.max_norm = max(self.max_norm, float(np.linalg.norm(u[0])))
-        return u[0]
-
-
 class FLPolicy(IntervalPolicy):
     """:class:`OmniFL` as an :class:`IntervalPolicy` (regulation to 0), optional ball."""
 
@@ -213,12 +136,13 @@ class FLPolicy(IntervalPolicy):
 
 def omni_problem() -> CLFProblem:
     """Printed model, ``V = x'Px``, ``sigma = 0.1 |x|^2``, ``|u| <= 20``."""
-    return CLFProblem(printed_model(), QuadraticCLF(OMNI_P, 0.1), u_bound=U_BOUND)
+    return CLFProblem(printed_model(), QuadraticCLF(OMNI_P, 0.1), u_bound=U_BOUND,
+                      on_empty="steepest")
 
 
-def omni_enmpc(seed: int = 0, budget_ms: float = BUDGET_MS, T: float = HORIZON) -> OmniENMPC:
+def omni_enmpc(seed: int = 0, budget_ms: float = BUDGET_MS, T: float = HORIZON) -> ENMPC:
     """The GPMN-ENMPC of the module docstring."""
-    return OmniENMPC(
+    return ENMPC(
         omni_problem(), BernsteinGuide(6, 1, 3, bound=THETA_BOUND), stage_cost(), T,
         T_o=0.1, T_I=0.1, dt=0.01, Z=0.1,
         optimiser=CMAESOptimiser(sigma0=CMA_SIGMA0, explore=CMA_EXPLORE, seed=seed),
@@ -249,8 +173,8 @@ def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
         mpc = omni_enmpc(seed)
         r_mpc = closed_loop_cost(mpc, x, cost, t_final=T_FINAL, tol=1e-3)
         times.append(r_mpc.opt_ms)
-        max_norm = max(max_norm, mpc.max_norm)
-        infeasible += mpc.infeasible
+        max_norm = max(max_norm, float(np.max(np.linalg.norm(r_mpc.inputs, axis=1))))
+        infeasible += mpc.problem.empty_events
         converged[str(list(x0))] = {"fl": bool(r_fl.converged), "fl_saturated":
                                     bool(r_fls.converged), "enmpc": bool(r_mpc.converged),
                                     "enmpc_t_end": r_mpc.t_end}

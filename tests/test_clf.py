@@ -8,7 +8,7 @@ from scipy.linalg import block_diag
 from scipy.optimize import minimize
 
 from controllers.base import ControllerError
-from controllers.clf import CLFProblem, QuadraticCLF
+from controllers.clf import CLFProblem, QuadraticCLF, project_rows
 from controllers.guides import BernsteinGuide
 from plants.cartpole import CartPoleParams, pendulum_model
 from plants.nominal import ControlAffineModel
@@ -186,6 +186,35 @@ def test_empty_admissible_sets():
     stuck = CLFProblem(linear_model(np.eye(2), np.zeros((2, 1))), QuadraticCLF(np.eye(2)))
     with pytest.raises(ControllerError, match="empty"):
         stuck.gpmn(np.array([1.0, 0.0]), np.zeros(1))
+
+
+@pytest.mark.parametrize("kind", ["free", "ball", "box1", "box3"])
+def test_row_projection_matches_single_projection_and_flags_empty_sets(kind):
+    """``project_rows`` with a different halfspace per row == ``CLFProblem.project`` row
+    by row (itself checked against SLSQP above); empty rows get ``argmin_U a.u``."""
+    rng = np.random.default_rng(3)
+    m = 1 if kind == "box1" else 3
+    limits = {"free": {}, "ball": {"u_bound": 20.0},
+              "box1": {"u_box": ([-2.0], [3.0])}, "box3": {"u_box": ([-2.0] * 3, [3.0] * 3)}}
+    problem = CLFProblem(linear_model(np.eye(2), np.ones((2, m))), QuadraticCLF(np.eye(2)),
+                         **limits[kind])
+    a = rng.normal(size=(400, m)) * rng.choice([0.1, 1.0, 10.0], (400, 1))
+    b = rng.normal(size=400) * rng.choice([1.0, 10.0, 100.0], 400)
+    xi = rng.normal(size=(400, m)) * rng.choice([1.0, 10.0, 50.0], (400, 1))
+    u, empty = project_rows(a, b, xi, problem.u_bound, problem.u_box)
+    assert (kind == "free") != empty.any()
+    for i in range(400):
+        if empty[i]:
+            assert a[i] @ u[i] > b[i]
+            lo, hi = problem.u_box if problem.u_box else (None, None)
+            steepest = (-20.0 * a[i] / np.linalg.norm(a[i]) if kind == "ball"
+                        else np.where(a[i] > 0, lo, hi))
+            np.testing.assert_allclose(u[i], steepest, atol=1e-12)
+        else:
+            np.testing.assert_allclose(u[i], problem.project(a[i], b[i], xi[i]), atol=1e-9)
+    counting = CLFProblem(problem.model, problem.clf, on_empty="steepest", **limits[kind])
+    counting.project_rows(a, b, xi)
+    assert counting.empty_events == int(empty.sum())
 
 
 def test_bad_input_sets():

@@ -49,7 +49,7 @@ def test_batched_dynamics_and_law_match_the_model(setting):
         xi, [ctrl.guide(r, t) for r, t in zip(x, thetas, strict=True)], rtol=1e-10
     )
     _, _, a, b = ctrl.batch.constraint(x)
-    u = ctrl.batch.project(x, a, b, xi)
+    u = ctrl.batch.project(a, b, xi)
     ref = [setting.problem.gpmn(r, v) for r, v in zip(x, xi, strict=True)]
     np.testing.assert_allclose(u, ref, rtol=1e-9, atol=1e-9)
 

@@ -4,24 +4,7 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
-
 from experiments import omni_enmpc
-
-
-def test_ball_projection_matches_clf_problem():
-    problem = omni_enmpc.omni_problem()
-    rng = np.random.default_rng(0)
-    for _ in range(300):
-        a = rng.normal(size=3) * rng.choice([0.1, 1.0, 10.0])
-        b = rng.normal() * rng.choice([1.0, 10.0, 100.0])
-        xi = rng.normal(size=3) * rng.choice([1.0, 10.0, 50.0])
-        u, bad = omni_enmpc.project_ball(a[None], np.array([b]), xi[None], 20.0)
-        if b < -20.0 * np.linalg.norm(a) * (1 + 1e-12):
-            assert bad[0]
-            continue
-        assert not bad[0]
-        np.testing.assert_allclose(u[0], problem.project(a, b, xi), atol=1e-9)
 
 
 def test_omni_enmpc_quick(tmp_path):
