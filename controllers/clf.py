@@ -11,7 +11,7 @@ everything, a Euclidean ball ``|u| <= u_bound`` or a box), so each is stabilisin
 - PMN: the min-norm point of ``K_V ∩ U``;
 - GPMN: the point of ``K_V ∩ U`` nearest to a guide value ``xi(x, theta)``;
 - H-infinity GPMN (the document's eq. 33-35): the same projection onto the smaller
-  halfspace of the H-infinity CLF condition (see :meth:`CLFProblem.hinf_constraint`).
+  halfspace of the H-infinity CLF condition (:class:`HInfCLFProblem`).
 
 The projections are exact closed forms (halfspace ∩ ball) or an exact piecewise-linear
 multiplier search (halfspace ∩ box).
@@ -131,61 +131,18 @@ class CLFProblem:
 
     # ------------------------------------------------------------------ conditions
     def constraint(self, x: np.ndarray) -> tuple[np.ndarray, float]:
-        """``K_V(x) = {u : a.u <= b}``, ``a = V_x g`` (shape ``(m,)``), ``b = -sigma - V_x f``."""
+        """``K_V(x) = {u : a.u <= b}``, ``a = V_x g`` (shape ``(m,)``),
+        ``b = -sigma - V_x f - tightening(x)``."""
         x = np.asarray(x, dtype=float)
         vx = self.clf.gradient(x)
         a = vx @ np.asarray(self.model.g(x), dtype=float)
         b = -float(self.clf.sigma(x)) - float(vx @ np.asarray(self.model.f(x), dtype=float))
-        return a, b
+        return a, b - float(self.tightening(x[None])[0])
 
-    def hinf_constraint(
-        self,
-        x: np.ndarray,
-        gamma: float,
-        e: Callable[[np.ndarray], np.ndarray] | np.ndarray,
-        h: Callable[[np.ndarray], np.ndarray] | None = None,
-        d_known: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, float]:
-        """H-infinity CLF condition (document eq. 34) for ``x' = f + g u + e(x) (d_known + w)``.
-
-        ``K_V^H(x) = {u : V_x (f + e d_known + g u) + |V_x e|^2 / (2 gamma^2) + |h|^2 / 2
-        <= -sigma(x)}``: the unknown part ``w`` is attenuated with gain ``gamma`` from ``w``
-        to the output ``y = h(x)`` (finite-gain L2 stability, Proposition III); the known
-        part ``d_known`` of the disturbance (SPEC §2 Ex. 3: the constant 3 m/s^2) enters as
-        drift, which adds the robust compensation for partially known disturbances.
-
-        Parameters
-        ----------
-        x : array_like, shape (n,)
-        gamma : float
-            Attenuation level, positive.
-        e : callable or array_like
-            Disturbance input matrix ``e(x)``, shape ``(n, q)`` (``l(x)`` in the document).
-        h : callable, optional
-            Penalised output ``h(x)`` (shape ``(p,)``); omitted: ``h = 0``.
-        d_known : array_like, optional
-            Known part of the disturbance, shape ``(q,)``.
-
-        Returns
-        -------
-        a : ndarray, shape (m,)
-        b : float
-        """
-        if not gamma > 0:
-            raise ControllerError(f"gamma must be positive, got {gamma}")
-        x = np.asarray(x, dtype=float)
-        a, b = self.constraint(x)
-        emat = np.asarray(e(x) if callable(e) else e, dtype=float)
-        if emat.ndim != 2 or emat.shape[0] != x.size:
-            raise ControllerError(f"e(x) must have shape ({x.size}, q), got {emat.shape}")
-        vxe = self.clf.gradient(x) @ emat
-        b -= float(vxe @ vxe) / (2.0 * gamma**2)
-        if h is not None:
-            hx = np.asarray(h(x), dtype=float)
-            b -= 0.5 * float(hx @ hx)
-        if d_known is not None:
-            b -= float(vxe @ as_vector(d_known, emat.shape[1], "d_known"))
-        return a, b
+    def tightening(self, x: np.ndarray) -> np.ndarray:
+        """Extra margin subtracted from ``b`` at a batch of states ``x (B, n)``: zero here
+        (see :class:`HInfCLFProblem`)."""
+        return np.zeros(np.shape(x)[0])
 
     # ------------------------------------------------------------------ projection
     def project(self, a: np.ndarray, b: float, xi: np.ndarray) -> np.ndarray:
@@ -279,28 +236,6 @@ class CLFProblem:
             return np.zeros(self.m)
         return -(alpha + np.sqrt(alpha**2 + bb**2)) / bb * a
 
-    def hinf_gpmn(
-        self,
-        x: np.ndarray,
-        xi: np.ndarray,
-        gamma: float,
-        e: Callable[[np.ndarray], np.ndarray] | np.ndarray,
-        h: Callable[[np.ndarray], np.ndarray] | None = None,
-        d_known: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """H-infinity GPMN (document eq. 33-35): ``argmin_{u in K_V^H(x) ∩ U} |u - xi|``.
-
-        Unconstrained closed form (eq. 35), with ``a = V_x g``:
-
-            ``u = xi - [V_x f + |V_x e|^2/(2 gamma^2) + |h|^2/2 + V_x e d_known + a.xi
-            + sigma] a' / |a|^2`` if the bracket is positive, else ``u = xi``.
-
-        ``xi`` may be one guide value ``(m,)`` or a batch ``(B, m)``; see
-        :meth:`hinf_constraint` for the other arguments.
-        """
-        a, b = self.hinf_constraint(x, gamma, e, h, d_known)
-        return self.project(a, b, xi)
-
     def describe(self) -> dict[str, Any]:
         """JSON-serialisable description."""
         return {
@@ -311,6 +246,76 @@ class CLFProblem:
         }
 
 
+class HInfCLFProblem(CLFProblem):
+    """H-infinity CLF condition (document eq. 34) for ``x' = f + g u + e(x) w``.
+
+    ``K_V^H(x) = {u : V_x (f + g u) + |V_x e|^2 / (2 gamma^2) + |h(x)|^2 / 2
+    + V_x e d_known <= -sigma(x)}``: the unknown disturbance ``w`` is attenuated with
+    gain ``gamma`` from ``w`` to the output ``y = h(x)`` (finite-gain L2 stability,
+    Proposition III); a known part ``d_known`` of the disturbance enters as drift. Every
+    law of :class:`CLFProblem` then becomes its H-infinity version; the GPMN law without
+    input constraints is the document's closed form (eq. 35):
+
+        ``u = xi - [V_x f + |V_x e|^2/(2 gamma^2) + |h|^2/2 + V_x e d_known + a.xi
+        + sigma] a' / |a|^2`` if the bracket is positive, else ``u = xi``.
+
+    Parameters
+    ----------
+    model, clf
+        As for :class:`CLFProblem`.
+    gamma : float
+        Attenuation level, positive.
+    e : callable or array_like
+        Disturbance input matrix: ``e(X (B, n)) -> (B, n, q)`` or a constant ``(n, q)``.
+    h : callable, optional
+        Penalised output ``h(X (B, n)) -> (B, p)``; omitted: ``h = 0``.
+    d_known : array_like, optional
+        Known part of the disturbance, shape ``(q,)``.
+    **limits
+        ``u_bound``, ``u_box``, ``on_empty`` of :class:`CLFProblem`.
+    """
+
+    def __init__(
+        self, model: ControlAffineModel, clf: QuadraticCLF, gamma: float,
+        e: Callable[[np.ndarray], np.ndarray] | np.ndarray,
+        h: Callable[[np.ndarray], np.ndarray] | None = None,
+        d_known: Any = None, **limits: Any,
+    ) -> None:
+        super().__init__(model, clf, **limits)
+        if not (np.isfinite(gamma) and gamma > 0):
+            raise ControllerError(f"gamma must be positive, got {gamma}")
+        self.gamma = float(gamma)
+        if callable(e):
+            self.e = e
+        else:
+            emat = np.asarray(e, dtype=float)
+            if emat.ndim != 2 or emat.shape[0] != clf.n:
+                raise ControllerError(f"e must have shape ({clf.n}, q), got {emat.shape}")
+            self.e = lambda x: np.broadcast_to(emat, (x.shape[0],) + emat.shape)
+        self.h = h
+        self.d_known = None if d_known is None else np.asarray(d_known, dtype=float)
+
+    def tightening(self, x: np.ndarray) -> np.ndarray:
+        """``|V_x e|^2 / (2 gamma^2) + |h|^2 / 2 + V_x e d_known`` at ``x (B, n)``."""
+        x = np.asarray(x, dtype=float)
+        emat = np.asarray(self.e(x), dtype=float)
+        if emat.ndim != 3 or emat.shape[:2] != x.shape:
+            raise ControllerError(f"e(x) must have shape (B, {x.shape[1]}, q), got {emat.shape}")
+        vxe = np.einsum("bn,bnq->bq", self.clf.gradient(x), emat)
+        out = np.sum(vxe * vxe, axis=1) / (2.0 * self.gamma**2)
+        if self.h is not None:
+            hx = np.asarray(self.h(x), dtype=float).reshape(x.shape[0], -1)
+            out = out + 0.5 * np.sum(hx * hx, axis=1)
+        if self.d_known is not None:
+            out = out + vxe @ as_vector(self.d_known, emat.shape[2], "d_known")
+        return out
+
+    def describe(self) -> dict[str, Any]:
+        """Adds ``gamma`` and ``d_known``."""
+        out = super().describe()
+        out.update(gamma=self.gamma,
+                   d_known=None if self.d_known is None else self.d_known.tolist())
+        return out
 def project_rows(
     a: np.ndarray, b: np.ndarray, xi: np.ndarray, u_bound: float | None = None,
     u_box: tuple[np.ndarray, np.ndarray] | None = None,

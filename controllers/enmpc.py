@@ -181,7 +181,7 @@ class BatchGPMN:
         f, g = self.dynamics(x)
         vx = self.grad(x)
         a = np.einsum("bn,bnm->bm", vx, g)
-        b = -self.sigma(x).reshape(-1) - np.sum(vx * f, axis=1)
+        b = -self.sigma(x).reshape(-1) - np.sum(vx * f, axis=1) - self.problem.tightening(x)
         return f, g, a, b
 
     def project(self, a: np.ndarray, b: np.ndarray, xi: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ from scipy.linalg import block_diag
 from scipy.optimize import minimize
 
 from controllers.base import ControllerError
-from controllers.clf import CLFProblem, QuadraticCLF, project_rows
+from controllers.clf import CLFProblem, HInfCLFProblem, QuadraticCLF, project_rows
 from controllers.guides import BernsteinGuide
 from plants.cartpole import CartPoleParams, pendulum_model
 from plants.nominal import ControlAffineModel
@@ -231,29 +231,34 @@ def test_bad_input_sets():
 def test_hinf_gpmn_closed_form_and_condition(pendulum):
     rng = np.random.default_rng(3)
     e = np.array([[0.0], [1.0]])
-    gamma = 2.0
+    gamma, d = 2.0, np.array([0.7])
 
     def h(x):
         return 0.5 * x
 
+    hinf = HInfCLFProblem(pendulum.model, pendulum.clf, gamma, e, h=h, d_known=d)
     for _ in range(50):
         x = rng.uniform(-1.0, 1.0, 2)
         xi = rng.normal(0.0, 50.0, 1)
         vx = pendulum.clf.gradient(x)
         a = vx @ pendulum.model.g(x)
-        d = np.array([0.7])
         bracket = (vx @ pendulum.model.f(x) + (vx @ e @ e.T @ vx) / (2 * gamma**2)
                    + 0.5 * h(x) @ h(x) + vx @ e @ d + a @ xi + pendulum.clf.sigma(x))
         expected = xi - bracket * a / (a @ a) if bracket > 0 else xi
-        u = pendulum.hinf_gpmn(x, xi, gamma, e, h=h, d_known=d)
+        u = hinf.gpmn(x, xi)
         np.testing.assert_allclose(u, expected, rtol=1e-10, atol=1e-10)
         # the H-inf condition implies the nominal one
         a0, b0 = pendulum.constraint(x)
         assert u @ a0 <= b0 + 1e-9
-    batch = pendulum.hinf_gpmn(x, rng.normal(size=(4, 1)), gamma, lambda x: e)
-    assert batch.shape == (4, 1)
+    batched = HInfCLFProblem(pendulum.model, pendulum.clf, gamma,
+                             lambda xs: np.broadcast_to(e, (xs.shape[0], 2, 1)), h=h, d_known=d)
+    xs = rng.uniform(-1.0, 1.0, (6, 2))
+    np.testing.assert_allclose(batched.tightening(xs), hinf.tightening(xs), rtol=1e-12)
+    assert hinf.gpmn_batch(x, rng.normal(size=(4, 1))).shape == (4, 1)
     with pytest.raises(ControllerError, match="gamma"):
-        pendulum.hinf_gpmn(x, xi, 0.0, e)
+        HInfCLFProblem(pendulum.model, pendulum.clf, 0.0, e)
+    with pytest.raises(ControllerError, match="shape"):
+        HInfCLFProblem(pendulum.model, pendulum.clf, 1.0, np.ones(3))
 
 
 # ---------------------------------------------------------------- Bernstein guides
