@@ -7,11 +7,9 @@ gains are documented in the class; they are the document's comparison baselines.
   reduced pendulum model ``[theta, theta']``.
 - :class:`OmniFL`: the velocity rows of the omni robot's input matrix are inverted,
   ``u = G_v(x)^-1 (v - f_v(x))``, ``v_i = -kp q_i - kd q_i'`` per axis (x, y, yaw).
-- :class:`HelicopterFL`: the position outputs have relative degree 4; with
-  ``X = [p, p', p'', p''']`` per axis (``p = x, y``) the attitude accelerations enter
-  ``p''''`` through the decoupling matrix ``D = g [[c_phi c_theta, -s_phi s_theta],
-  [0, -c_phi]]``; ``[theta'', phi''] = D^-1 (v - a(x))``, ``v = -K X`` per axis, and the
-  torques are ``I * accelerations``.
+- :class:`HelicopterFL`: the position outputs have relative degree 4; in the chain
+  coordinates of :class:`HelicopterChains`, ``[theta'', phi''] = D^-1 (v - a(x))`` with
+  ``v = -K z`` per axis (or any virtual-input law); the torques are ``I * accelerations``.
 """
 
 from __future__ import annotations
@@ -84,45 +82,179 @@ class OmniFL(_ModelFL):
         return {"controller": self.name, "kp": self.kp, "kd": self.kd}
 
 
-class HelicopterFL(_ModelFL):
-    """Dynamic inversion of the 4th-order position chains (default poles all at -2).
+class HelicopterChains:
+    """Feedback-linearising coordinates of the hover model (SPEC §2 Ex. 3).
 
-    ``gravity`` is the model's thrust acceleration ``T/m``, ``inertia`` the pitch and roll
-    inertias that turn the commanded attitude accelerations into torques.
+    The positions have relative degree 4. With the known constant translational
+    accelerations ``d = (d_x, d_y)`` (the printed 3 m/s^2), per axis the position, rate,
+    acceleration and jerk:
+    ``z_x = [x, x', G c_phi s_theta + d_x, G (c_theta c_phi theta' - s_phi s_theta phi')]``,
+    ``z_y = [y, y', -G s_phi + d_y, -G c_phi phi']`` (``G = T/m``), and the snaps are
+    ``a(s) + D(s) alpha`` for attitude accelerations ``alpha = [theta'', phi'']`` with
+    ``D = G [[c_phi c_theta, -s_phi s_theta], [0, -c_phi]]``. In ``z`` the model is two
+    chains of four integrators driven by the virtual input ``v = a + D alpha``; an
+    attitude-acceleration disturbance ``w`` enters as ``D w`` (:meth:`disturbance_matrix`).
+    Valid for ``|theta|, |phi| < pi/2``. All methods take batches (leading axes).
+
+    Parameters
+    ----------
+    gravity : float
+        Thrust acceleration ``G = T/m`` (m/s^2).
+    known_acceleration : array_like
+        ``(d_x, d_y)`` in m/s^2.
+    """
+
+    def __init__(self, gravity: float, known_acceleration: Any = (0.0, 0.0)) -> None:
+        self.gravity = float(_check_gains([gravity], 1, "HelicopterChains gravity")[0])
+        self.known = np.asarray(known_acceleration, float).reshape(2)
+
+    def z(self, s: np.ndarray) -> np.ndarray:
+        """``z = T(s)`` for states ``s (..., 8) = [x, x', y, y', theta, theta', phi, phi']``."""
+        s = np.asarray(s, float)
+        g, (dx, dy) = self.gravity, self.known
+        th, dth, ph, dph = s[..., 4], s[..., 5], s[..., 6], s[..., 7]
+        st, ct, sp, cp = np.sin(th), np.cos(th), np.sin(ph), np.cos(ph)
+        return np.stack([s[..., 0], s[..., 1], g * cp * st + dx,
+                         g * (ct * cp * dth - sp * st * dph),
+                         s[..., 2], s[..., 3], -g * sp + dy, -g * cp * dph], axis=-1)
+
+    def state(self, z: np.ndarray) -> np.ndarray:
+        """The inverse ``s = T^-1(z)``."""
+        z = np.asarray(z, float)
+        g, (dx, dy) = self.gravity, self.known
+        ph = np.arcsin(np.clip((dy - z[..., 6]) / g, -1.0, 1.0))
+        cp, sp = np.cos(ph), np.sin(ph)
+        dph = -z[..., 7] / (g * cp)
+        th = np.arcsin(np.clip((z[..., 2] - dx) / (g * cp), -1.0, 1.0))
+        dth = (z[..., 3] / g + sp * np.sin(th) * dph) / (np.cos(th) * cp)
+        return np.stack([z[..., 0], z[..., 1], z[..., 4], z[..., 5], th, dth, ph, dph], axis=-1)
+
+    def drift(self, s: np.ndarray) -> np.ndarray:
+        """``a(s)``: the snaps at zero attitude acceleration, shape ``(..., 2)``."""
+        s = np.asarray(s, float)
+        g = self.gravity
+        th, dth, ph, dph = s[..., 4], s[..., 5], s[..., 6], s[..., 7]
+        st, ct, sp, cp = np.sin(th), np.cos(th), np.sin(ph), np.cos(ph)
+        return np.stack([g * (-st * cp * (dth**2 + dph**2) - 2 * ct * sp * dth * dph),
+                         g * sp * dph**2], axis=-1)
+
+    def decoupling(self, s: np.ndarray) -> np.ndarray:
+        """``D(s)``, shape ``(..., 2, 2)``."""
+        s = np.asarray(s, float)
+        th, ph = s[..., 4], s[..., 6]
+        row1 = np.stack([np.cos(ph) * np.cos(th), -np.sin(ph) * np.sin(th)], axis=-1)
+        row2 = np.stack([np.zeros_like(ph), -np.cos(ph)], axis=-1)
+        return self.gravity * np.stack([row1, row2], axis=-2)
+
+    def attitude_acceleration(self, s: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``alpha = D(s)^-1 (v - a(s))``, shape ``(..., 2)``.
+
+        Raises
+        ------
+        ControllerError
+            Where ``D`` is singular (``cos(phi) cos(theta) = 0``).
+        """
+        d = self.decoupling(s)
+        if np.any(np.abs(np.linalg.det(d)) < 1e-9):
+            raise ControllerError("helicopter FL is singular (cos(phi) cos(theta) = 0)")
+        rhs = np.asarray(v, float) - self.drift(s)
+        return np.linalg.solve(d, rhs[..., None])[..., 0]
+
+    def disturbance_matrix(self, z: np.ndarray) -> np.ndarray:
+        """How an attitude-acceleration disturbance enters ``z'``, shape ``(..., 8, 2)``:
+        the snap rows are ``D(T^-1(z))``, the others zero."""
+        d = self.decoupling(self.state(z))
+        out = np.zeros(np.shape(z)[:-1] + (8, 2))
+        out[..., 3, :], out[..., 7, :] = d[..., 0, :], d[..., 1, :]
+        return out
+
+    def model(self) -> ControlAffineModel:
+        """``z' = A z + B v`` (two integrator chains); ``from_plant_state`` is :meth:`z`."""
+        a = np.kron(np.eye(2), np.diag(np.ones(3), 1))
+        b = np.zeros((8, 2))
+        b[3, 0] = b[7, 1] = 1.0
+        return ControlAffineModel(
+            lambda z: z @ a.T, lambda z: b,
+            ("x", "x_rate", "x_acc", "x_jerk", "y", "y_rate", "y_acc", "y_jerk"),
+            ("x_snap", "y_snap"), from_plant_state=self.z,
+            description="helicopter hover model in feedback-linearising coordinates",
+        )
+
+
+class HelicopterFL(Controller):
+    """Dynamic inversion of the 4th-order position chains, torques ``I alpha``.
+
+    ``alpha = D^-1 (v - a) - d_hat`` (see :class:`HelicopterChains`) with the virtual
+    input ``v`` from ``inner`` (a controller on the plant's state whose output is
+    ``v``, e.g. an ENMPC on :meth:`HelicopterChains.model`) or, by default, the linear
+    law ``v = -K z`` per axis (default gains: all four poles at -2). ``d_hat`` is a
+    time-delay estimate of the attitude-acceleration disturbance,
+    ``d_hat_k = (omega_k - omega_{k-1}) / dt - alpha_{k-1}`` from the measured pitch and
+    roll rates (exact, one sample late, for a disturbance held per sample on the nominal
+    model; it also absorbs the model error of the attitude dynamics), used when
+    ``estimate_dt`` is set.
+
+    Parameters
+    ----------
+    chains : HelicopterChains
+    inertia : array_like
+        Pitch and roll inertias (kg m^2) that turn ``alpha`` into torques.
+    gains : array_like
+        ``K`` of the default linear law.
+    inner : Controller, optional
+        Virtual-input law ``v = inner.compute(t, y, r)``.
+    estimate_dt : float, optional
+        Sample time of the disturbance estimate (``None``: no estimate).
     """
 
     name = "fl-helicopter"
 
-    def __init__(self, model: ControlAffineModel, gravity: float, inertia: Any,
-                 gains: Any = (16.0, 32.0, 24.0, 8.0)) -> None:
-        super().__init__(model)
-        self.gravity = float(gravity)
+    def __init__(self, chains: HelicopterChains, inertia: Any,
+                 gains: Any = (16.0, 32.0, 24.0, 8.0), inner: Controller | None = None,
+                 estimate_dt: float | None = None) -> None:
+        super().__init__()
+        self.chains = chains
         self.inertia = _check_gains(inertia, 2, "HelicopterFL inertia")
         self.gains = _check_gains(gains, 4, "HelicopterFL")
+        self.inner = inner
+        if estimate_dt is not None and not estimate_dt > 0:
+            raise ControllerError(f"estimate_dt must be positive, got {estimate_dt}")
+        self.estimate_dt = estimate_dt
+        self.reset()
 
-    def chains(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``X_x, X_y`` (position, rate, acceleration, jerk) and the drift ``a`` of
-        ``[x'''', y'''']`` at zero attitude acceleration."""
-        g = self.gravity
-        th, dth, ph, dph = x[4], x[5], x[6], x[7]
-        st, ct, sp, cp = np.sin(th), np.cos(th), np.sin(ph), np.cos(ph)
-        chain_x = np.array([x[0], x[1], g * cp * st, g * (ct * cp * dth - sp * st * dph)])
-        chain_y = np.array([x[2], x[3], -g * sp, -g * cp * dph])
-        drift = np.array([g * (-st * cp * (dth**2 + dph**2) - 2 * ct * sp * dth * dph),
-                          g * sp * dph**2])
-        return chain_x, chain_y, drift
+    def reset(self) -> None:
+        """Forget the estimator's memory (and reset the inner law)."""
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None
+        if self.inner is not None:
+            self.inner.reset()
 
-    def law(self, error: np.ndarray, x: np.ndarray) -> np.ndarray:
-        chain_x, chain_y, drift = self.chains(x)
-        chain_x[:2], chain_y[:2] = error[[0, 1]], error[[2, 3]]
-        v = -np.array([self.gains @ chain_x, self.gains @ chain_y])
-        th, ph = x[4], x[6]
-        d = self.gravity * np.array([[np.cos(ph) * np.cos(th), -np.sin(ph) * np.sin(th)],
-                                     [0.0, -np.cos(ph)]])
-        if abs(np.linalg.det(d)) < 1e-9:
-            raise ControllerError("helicopter FL is singular (cos(phi) cos(theta) = 0)")
-        return self.inertia * np.linalg.solve(d, v - drift)
+    def virtual_input(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """``v``: from ``inner``, or ``-K z`` with the position and rate errors to ``r``."""
+        if self.inner is not None:
+            v = self.inner.compute(t, y, r)
+            self.stats.update({f"inner_{k}": val for k, val in self.inner.stats.items()})
+            return v
+        z = self.chains.z(y)
+        z[[0, 1, 4, 5]] -= np.asarray(r, float)[[0, 1, 2, 3]]
+        return -np.array([self.gains @ z[:4], self.gains @ z[4:]])
+
+    def disturbance_estimate(self, y: np.ndarray) -> np.ndarray:
+        """``d_hat`` from the rates now and at the previous call (zero without memory)."""
+        if self.estimate_dt is None or self._previous is None:
+            return np.zeros(2)
+        rates, alpha = self._previous
+        return (y[[5, 7]] - rates) / self.estimate_dt - alpha
+
+    def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
+        d_hat = self.disturbance_estimate(y)
+        alpha = self.chains.attitude_acceleration(y, self.virtual_input(t, y, r)) - d_hat
+        self._previous = (y[[5, 7]].copy(), alpha)
+        self.stats.update(d_hat_pitch=float(d_hat[0]), d_hat_roll=float(d_hat[1]))
+        return self.inertia * alpha
 
     def describe(self) -> dict[str, Any]:
         return {"controller": self.name, "gains": self.gains.tolist(),
-                "inertia": self.inertia.tolist()}
+                "inertia": self.inertia.tolist(),
+                "known_acceleration": self.chains.known.tolist(),
+                "estimate_dt": self.estimate_dt,
+                "inner": None if self.inner is None else self.inner.describe()}

@@ -36,7 +36,7 @@ LQR_WEIGHTS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 }
 
 BASELINES = {"pneumatic": "pid", "cartpole": "lqr", "arm": "pd", "arm-nominal": "pd",
-             "omni": "lqr", "helicopter": "lqr"}
+             "omni": "lqr", "helicopter": "lqr", "helicopter-nominal": "lqr"}
 
 
 def _pid(plant: Plant, **params: Any) -> Controller:
@@ -51,14 +51,16 @@ def _pid(plant: Plant, **params: Any) -> Controller:
 
 
 def _lqr(plant: Plant, q: Any = None, r: Any = None) -> LQR:
-    q_default, r_default = LQR_WEIGHTS.get(plant.name, ((1.0,) * plant.nx, (1.0,) * plant.nu))
+    q_default, r_default = LQR_WEIGHTS.get(plant.name.removesuffix("-nominal"),
+                                           ((1.0,) * plant.nx, (1.0,) * plant.nu))
     q = np.diag(q_default) if q is None else q
     r = np.diag(r_default) if r is None else r
     x_eq = plant.default_state() if plant.name != "arm" else np.zeros(plant.nx)
-    if plant.name == "omni":  # rollers and wheels are not in the declared state
-        return LQR.from_model(plant.nominal, plant.dt, x_eq, np.zeros(plant.nu), q, r)
     if plant.name == "pneumatic":
         raise ControllerError("LQR needs a linear model; the pneumatic baseline is 'pid'")
+    if plant.name == "omni" or plant.python_dynamics:
+        # omni: rollers and wheels are not in the declared state; python dynamics: no MuJoCo
+        return LQR.from_model(plant.nominal, plant.dt, x_eq, np.zeros(plant.nu), q, r)
     return LQR.from_plant(plant, x_eq, np.zeros(plant.nu), q, r)
 
 
@@ -140,7 +142,7 @@ def scenario(plant: Plant) -> tuple[Reference, np.ndarray]:
         x0 = np.array([0.0, 0.2, 0.0, 0.0])
     elif plant.name == "omni":
         x0 = np.array([1.0, 0.0, -0.5, 0.0, 0.5, 0.0])
-    elif plant.name == "helicopter":
+    elif plant.name.startswith("helicopter"):
         x0 = np.array([1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     return constant(np.zeros(plant.ny)), x0
 

@@ -114,3 +114,45 @@ class PlanarHelicopter(JointStatePlant):
         return ControlAffineModel(f, lambda x: gmat, self.state_signal.names,
                                   self.input_signal.names,
                                   description="hover model of SPEC §2 Ex. 3 (no coupling terms)")
+
+
+class NominalHelicopter(PlanarHelicopter):
+    """Paper mode: the hover model :attr:`PlanarHelicopter.nominal` instead of MuJoCo.
+
+    ``x' = f(x) + g(x) u + w_acc`` with the disturbance as accelerations (forces divided
+    by the mass, torques by the pitch and roll inertias) is integrated by classical RK4,
+    input and disturbance held over each sample (two RK4 steps per 0.02 s sample by
+    default); MuJoCo only supplies kinematics for rendering. Signals, limits and
+    parameters are those of :class:`PlanarHelicopter`.
+    """
+
+    name = "helicopter-nominal"
+    python_dynamics = True
+    default_substeps = 2
+
+    def _setup(self) -> None:
+        super()._setup()
+        p = self.params
+        self._model_ode = self.nominal
+        self._w_to_acc = np.zeros((8, 4))
+        self._w_to_acc[[1, 3, 5, 7], [0, 1, 2, 3]] = [1 / p.mass, 1 / p.mass,
+                                                      1 / p.pitch_inertia, 1 / p.roll_inertia]
+
+    def _advance(self, nstep: int) -> None:
+        h = float(self.model.opt.timestep)
+        u = self.data.ctrl[self._actuator_ids].copy()
+        extra = self._w_to_acc @ self._w
+
+        def rhs(x: np.ndarray) -> np.ndarray:
+            return self._model_ode(x, u) + extra
+
+        x = self.state()
+        for _ in range(nstep):
+            k1 = rhs(x)
+            k2 = rhs(x + 0.5 * h * k1)
+            k3 = rhs(x + 0.5 * h * k2)
+            k4 = rhs(x + h * k3)
+            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self._write_state(x)
+        self.data.time += nstep * h
+        mujoco.mj_forward(self.model, self.data)

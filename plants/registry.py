@@ -13,6 +13,7 @@ _PLANTS = {
     "cartpole": "plants.cartpole:CartPole",
     "omni": "plants.omni:OmniRobot",
     "helicopter": "plants.helicopter:PlanarHelicopter",
+    "helicopter-nominal": "plants.helicopter:NominalHelicopter",
     "arm": "plants.arm:RehabArm",
     "arm-nominal": "plants.arm:NominalRehabArm",
 }

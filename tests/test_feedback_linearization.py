@@ -7,7 +7,7 @@ import pytest
 
 import plants
 from controllers.base import ControllerError
-from controllers.feedback_linearization import HelicopterFL, OmniFL, PendulumFL
+from controllers.feedback_linearization import HelicopterChains, HelicopterFL, OmniFL, PendulumFL
 from plants.cartpole import CartPoleParams, pendulum_model
 from plants.rollout import rollout
 
@@ -31,27 +31,59 @@ def test_omni_fl_imposes_pd_dynamics_per_axis():
     np.testing.assert_allclose(acc, -fl.kp * x[[0, 2, 4]] - fl.kd * x[[1, 3, 5]], atol=1e-9)
 
 
-def test_helicopter_fl_chains_and_inversion():
+def _helicopter_fl(plant, **kwargs) -> HelicopterFL:
+    p = plant.params
+    chains = HelicopterChains(p.thrust / p.mass, kwargs.pop("known", (0.0, 0.0)))
+    return HelicopterFL(chains, (p.pitch_inertia, p.roll_inertia), **kwargs)
+
+
+def test_helicopter_chains_invert_and_linearise():
     plant = plants.make("helicopter")
     model = plant.nominal
-    p = plant.params
-    fl = HelicopterFL(model, p.thrust / p.mass, (p.pitch_inertia, p.roll_inertia))
+    fl = _helicopter_fl(plant, known=(3.0, -2.0))
+    chains = fl.chains
+    rng = np.random.default_rng(0)
+    s = rng.uniform(-0.5, 0.5, (20, 8))
+    np.testing.assert_allclose(chains.state(chains.z(s)), s, atol=1e-12)
     x = np.array([0.5, 0.1, -0.3, 0.2, 0.1, -0.2, -0.15, 0.3])
-    u = fl.law(x.copy(), x)
-    # finite-difference check: the jerk of the chains changes at the commanded snap
+    u = fl.compute(0.0, x, np.zeros(8))
+    # finite differences: z moves as the chain model says, with the commanded snap
+    # (the plant's translational accelerations include the known 3 and -2 m/s^2)
+    known = np.zeros(8)
+    known[[1, 3]] = chains.known
+
+    def rhs(x, u):
+        return model(x, u) + known
+
     h = 1e-6
-    x_next = x + h * model(x, u)
-    cx, cy, _ = fl.chains(x)
-    nx, ny, _ = fl.chains(x_next)
-    snap = np.array([(nx[3] - cx[3]) / h, (ny[3] - cy[3]) / h])
-    target = -np.array([fl.gains @ cx, fl.gains @ cy])
-    np.testing.assert_allclose(snap, target, rtol=1e-4, atol=1e-4)
+    z, z_next = chains.z(x), chains.z(x + h * rhs(x, u))
+    v = -np.array([fl.gains @ z[:4], fl.gains @ z[4:]])
+    np.testing.assert_allclose((z_next - z) / h, chains.model()(z, v), rtol=1e-4, atol=1e-4)
+    # the disturbance matrix: an attitude-acceleration w moves the snaps by D w
+    w = np.array([0.7, -0.4])
+    acc = np.zeros(8)
+    acc[[5, 7]] = w
+    dz = (chains.z(x + h * (rhs(x, u) + acc)) - z_next) / h
+    np.testing.assert_allclose(dz, chains.disturbance_matrix(z) @ w, rtol=1e-4, atol=1e-4)
+
+
+def test_time_delay_estimate_is_exact_one_sample_late_on_the_nominal_plant():
+    plant = plants.make("helicopter-nominal")
+    fl = _helicopter_fl(plant, estimate_dt=plant.dt)
+    p = plant.params
+
+    def dist(t):
+        return [0.0, 0.0, p.pitch_inertia * np.sin(t), -p.roll_inertia * np.cos(t)]
+
+    traj = rollout(plant, fl, None, 2.0, np.zeros(8), disturbance=dist)
+    true = traj.disturbance[:-1, 2:] / [p.pitch_inertia, p.roll_inertia]
+    est = np.stack([traj.stats["d_hat_pitch"], traj.stats["d_hat_roll"]], axis=1)[1:]
+    np.testing.assert_allclose(est, true, atol=1e-9)
 
 
 def test_fl_regulates_the_mujoco_helicopter_and_refuses_bad_gains():
     plant = plants.make("helicopter")
-    p = plant.params
-    fl = HelicopterFL(plant.nominal, p.thrust / p.mass, (p.pitch_inertia, p.roll_inertia))
+    fl = _helicopter_fl(plant)
     traj = rollout(plant, fl, None, 12.0, [1.0, 0, -1.0, 0, 0, 0, 0, 0])
     assert np.abs(traj.final_state[[0, 2]]).max() < 0.02
     with pytest.raises(ControllerError):
