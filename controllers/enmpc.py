@@ -39,7 +39,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from controllers.base import Controller, ControllerError, as_matrix
+from controllers.base import Controller, ControllerError, as_matrix, as_vector
 from controllers.clf import CLFProblem, QuadraticCLF, project_rows
 from controllers.guides import BernsteinGuide
 from plants.cartpole import CartPoleParams, pendulum_model
@@ -549,6 +549,9 @@ class ENMPC(IntervalPolicy):
         Per-optimisation limits passed to the optimiser.
     dynamics : callable, optional
         Batched ``X -> (f, g)``; by default the model's, vectorised when possible.
+    theta0 : array_like, optional
+        Parameters before the first optimisation and after :meth:`reset` (default 0,
+        the PMN law for a guide with ``xi(x, 0) = 0``), e.g. a baseline law's.
     """
 
     name = "enmpc"
@@ -558,6 +561,7 @@ class ENMPC(IntervalPolicy):
         T: float, T_o: float = 0.1, T_I: float = 0.1, dt: float = 0.01, Z: float = 1e-4,
         optimiser: Optimiser | None = None, bound: float = 300.0,
         budget: Budget | None = None, dynamics: BatchDynamics | None = None,
+        theta0: np.ndarray | None = None,
     ) -> None:
         super().__init__(problem, T_I, dt)
         self.n = len(self.model.state_names)
@@ -572,12 +576,14 @@ class ENMPC(IntervalPolicy):
         dynamics = dynamics or model_batch_dynamics(self.model, self.n)
         self.batch = BatchGPMN(problem, dynamics, self.n)
         self.xi = pair_guide(guide, self.n)
-        self.theta = np.zeros(self.p)
+        self.theta0 = np.zeros(self.p) if theta0 is None else np.clip(
+            as_vector(theta0, self.p, "theta0"), -self.bound, self.bound)
+        self.theta = self.theta0.copy()
 
     def reset(self) -> None:
-        """Forget the warm start (``theta = 0``, the PMN law) and the schedule."""
+        """Forget the warm start (back to ``theta0``) and the schedule."""
         super().reset()
-        self.theta = np.zeros(self.p)
+        self.theta = self.theta0.copy()
 
     def horizon_cost(self, x0: np.ndarray, thetas: np.ndarray) -> np.ndarray:
         """ENMPC criterion for candidates ``thetas (B, p)`` from ``x0`` -> ``(B,)``."""

@@ -146,19 +146,25 @@ class HelicopterChains:
         row2 = np.stack([np.zeros_like(ph), -np.cos(ph)], axis=-1)
         return self.gravity * np.stack([row1, row2], axis=-2)
 
-    def attitude_acceleration(self, s: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``alpha = D(s)^-1 (v - a(s))``, shape ``(..., 2)``.
+    def attitude_acceleration(self, s: np.ndarray, v: np.ndarray, check: bool = True
+                              ) -> np.ndarray:
+        """``alpha = D(s)^-1 (v - a(s))``, shape ``(..., 2)`` (``D`` is triangular).
 
         Raises
         ------
         ControllerError
-            Where ``D`` is singular (``cos(phi) cos(theta) = 0``).
+            With ``check``, where ``D`` is singular (``cos(phi) cos(theta) = 0``);
+            without, such rows are not finite (for predictions of candidate laws).
         """
+        s = np.asarray(s, float)
         d = self.decoupling(s)
-        if np.any(np.abs(np.linalg.det(d)) < 1e-9):
+        if check and np.any(np.abs(d[..., 0, 0] * d[..., 1, 1]) < 1e-9):
             raise ControllerError("helicopter FL is singular (cos(phi) cos(theta) = 0)")
         rhs = np.asarray(v, float) - self.drift(s)
-        return np.linalg.solve(d, rhs[..., None])[..., 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            roll = rhs[..., 1] / d[..., 1, 1]
+            pitch = (rhs[..., 0] - d[..., 0, 1] * roll) / d[..., 0, 0]
+        return np.stack([pitch, roll], axis=-1)
 
     def disturbance_matrix(self, z: np.ndarray) -> np.ndarray:
         """How an attitude-acceleration disturbance enters ``z'``, shape ``(..., 8, 2)``:

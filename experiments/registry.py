@@ -10,6 +10,7 @@ from experiments import (
     adp_mujoco,
     adp_power_plant,
     cartpole_lqr,
+    helicopter_hinf,
     omni_enmpc,
     pendulum_enmpc,
     pneumatic_nngpc,
@@ -23,6 +24,7 @@ EXPERIMENTS: dict[str, Callable[..., dict[str, Any]]] = {
     "adp-mujoco": adp_mujoco.run,
     "pendulum-enmpc": pendulum_enmpc.run,
     "omni-enmpc": omni_enmpc.run,
+    "helicopter-hinf": helicopter_hinf.run,
     "cartpole-lqr": cartpole_lqr.run,
 }
 #: experiments that take ``robustness=True`` (``plantlab run NAME --robustness``)
