@@ -341,21 +341,25 @@ def project_rows(
     empty : ndarray of bool, shape (B,)
     """
     a, b, xi = (np.asarray(v, dtype=float) for v in (a, b, xi))
-    aa = np.sum(a * a, axis=1)
+    aa = (a * a).sum(axis=1)
     flat = aa <= _A_ZERO
     safe = np.where(flat, 1.0, aa)
+    if u_bound is None and u_box is None:  # the hot path of the predictions
+        excess = np.maximum((xi * a).sum(axis=1) - b, 0.0)
+        out = xi - (np.where(flat, 0.0, excess) / safe)[:, None] * a
+        empty = flat & (b < 0.0)
+        if np.any(empty):
+            out[empty] = xi[empty]
+        return out, empty
     empty = b < _min_over_u_rows(a, u_bound, u_box) - 1e-12 * (1.0 + np.abs(b))
     if u_bound is not None:
         out = _halfspace_ball(a, b, aa, safe, xi, u_bound)
     elif u_box is not None and xi.shape[1] == 1:
         out = _halfspace_interval(a[:, 0], b, xi[:, 0], *u_box)[:, None]
-    elif u_box is not None:
+    else:
         out = np.stack([_halfspace_box(ar, br, xr, *u_box) if not (e or f)
                         else np.clip(xr, *u_box)
                         for ar, br, xr, e, f in zip(a, b, xi, empty, flat, strict=True)])
-    else:
-        excess = np.maximum(np.sum(xi * a, axis=1) - b, 0.0)
-        out = xi - np.where(flat, 0.0, excess / safe)[:, None] * a
     if np.any(empty):
         out[empty] = _steepest(a[empty], xi[empty], u_bound, u_box)
     return out, empty
@@ -376,14 +380,13 @@ def _min_over_u_rows(a: np.ndarray, u_bound: float | None, u_box) -> np.ndarray:
 
 
 def _steepest(a: np.ndarray, xi: np.ndarray, u_bound: float | None, u_box) -> np.ndarray:
-    """``argmin_{u in U} a_i.u`` per row (``xi`` projected onto ``U`` where ``a_i = 0``)."""
+    """``argmin_{u in U} a_i.u`` per row for a ball or a box ``U`` (``xi`` projected onto
+    ``U`` where ``a_i = 0``)."""
     norm = np.sqrt(np.sum(a * a, axis=1, keepdims=True))
     if u_bound is not None:
         return np.where(norm > 0, -u_bound * a / np.where(norm > 0, norm, 1.0),
                         _into_ball(xi, u_bound))
-    if u_box is not None:
-        return np.where(a > 0, u_box[0], np.where(a < 0, u_box[1], np.clip(xi, *u_box)))
-    return xi.copy()
+    return np.where(a > 0, u_box[0], np.where(a < 0, u_box[1], np.clip(xi, *u_box)))
 
 
 def _into_ball(u: np.ndarray, radius: float) -> np.ndarray:
