@@ -340,17 +340,14 @@ def project_rows(
     u : ndarray, shape (B, m)
     empty : ndarray of bool, shape (B,)
     """
-    a, b, xi = (np.asarray(v, dtype=float) for v in (a, b, xi))
-    aa = (a * a).sum(axis=1)
+    a, b, xi = np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(xi, dtype=float)
+    aa = np.einsum("bm,bm->b", a, a)
     flat = aa <= _A_ZERO
-    safe = np.where(flat, 1.0, aa)
     if u_bound is None and u_box is None:  # the hot path of the predictions
-        excess = np.maximum((xi * a).sum(axis=1) - b, 0.0)
-        out = xi - (np.where(flat, 0.0, excess) / safe)[:, None] * a
-        empty = flat & (b < 0.0)
-        if np.any(empty):
-            out[empty] = xi[empty]
-        return out, empty
+        excess = np.maximum(np.einsum("bm,bm->b", xi, a) - b, 0.0)
+        step = np.divide(excess, aa, out=np.zeros_like(aa), where=~flat)
+        return xi - step[:, None] * a, flat & (b < 0.0)
+    safe = np.where(flat, 1.0, aa)
     empty = b < _min_over_u_rows(a, u_bound, u_box) - 1e-12 * (1.0 + np.abs(b))
     if u_bound is not None:
         out = _halfspace_ball(a, b, aa, safe, xi, u_bound)

@@ -160,7 +160,8 @@ class QuadraticStageCost:
 
     def __call__(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``l`` for ``x (B, n), u (B, m)`` -> ``(B,)`` (or scalars for single vectors)."""
-        return np.sum((x @ self.q) * x, axis=-1) + np.sum((u @ self.r) * u, axis=-1)
+        return (np.einsum("...i,ij,...j->...", x, self.q, x)
+                + np.einsum("...i,ij,...j->...", u, self.r, u))
 
 
 class BatchGPMN:
@@ -173,15 +174,18 @@ class BatchGPMN:
     def __init__(self, problem: CLFProblem, dynamics: BatchDynamics, n: int) -> None:
         self.problem = problem
         self.dynamics = dynamics
-        self.grad = vectorise(problem.clf.gradient, n)
-        self.sigma = vectorise(problem.clf.sigma, n)
+        self.two_p = 2.0 * problem.clf.p
+        self.sigma_scale = problem.clf.sigma_scale
+        self.tightened = type(problem).tightening is not CLFProblem.tightening
 
     def constraint(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(f, g, a, b)`` at ``x (B, n)``: dynamics and ``K_V = {u: a.u <= b}``."""
         f, g = self.dynamics(x)
-        vx = self.grad(x)
+        vx = x @ self.two_p  # V_x of the quadratic CLF
         a = np.einsum("bn,bnm->bm", vx, g)
-        b = -self.sigma(x).reshape(-1) - np.sum(vx * f, axis=1) - self.problem.tightening(x)
+        b = np.einsum("bn,bn->b", x, x) * -self.sigma_scale - np.einsum("bn,bn->b", vx, f)
+        if self.tightened:
+            b -= self.problem.tightening(x)
         return f, g, a, b
 
     def project(self, a: np.ndarray, b: np.ndarray, xi: np.ndarray) -> np.ndarray:
@@ -225,6 +229,14 @@ def _bernstein_basis(guide: BernsteinGuide) -> Callable[[np.ndarray], np.ndarray
     exps = guide.exponents
     rest = guide.order - exps.sum(axis=1)
     cols = np.arange(exps.shape[1])
+    if guide.order == 1:  # each term is one coordinate of z = [x, 1 - sum(x)]
+        index = np.where(rest == 1, exps.shape[1], np.argmax(exps, axis=1))
+
+        def linear_basis(x: np.ndarray) -> np.ndarray:
+            z = np.concatenate([x, 1.0 - x.sum(axis=1, keepdims=True)], axis=1)
+            return guide.coefficients * z[:, index]
+
+        return linear_basis
 
     def basis(x: np.ndarray) -> np.ndarray:
         z = np.concatenate([x, 1.0 - x.sum(axis=1, keepdims=True)], axis=1)
