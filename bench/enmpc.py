@@ -1,84 +1,447 @@
-"""ENMPC optimisers on the same problems: per-optimisation time and final cost.
+"""ENMPC optimisers on the same problems: per-optimisation time and final criterion.
 
-Run ``python -m bench.enmpc [--quick] [--json]``. The problems are the optimisation
-instants of a paper-mode closed loop of the pendulum GPMN-ENMPC (SPEC §2 Ex. 1, from
-x0 = (-1, 2), T = 1.5 s, guide order k = 1 and 2; the loop itself runs with the GA 50 x 50);
-at each instant every optimiser minimises the same criterion from the same warm start:
-the document's GA (50 generations x 50, batched) and our CMA-ES under a 4.5 ms budget.
-Rows: median and p99 ms per optimisation, and the mean relative cost gap of CMA-ES to the
-GA on the same problems (negative: CMA-ES found lower criteria). The target is <= 5 ms
-median at T = 1.5, k = 1 with a cost no worse than the GA's.
+Run ``python -m bench.enmpc [--quick] [--json]``. Three problem families, each a list of
+optimisation instants (warm start ``theta_last``, state ``x``) along a paper-mode closed loop
+driven by the document's GA 50 x 50 (update, then ``theta`` held for 0.1 s of RK4 at 0.01 s
+under the controller's own GPMN law, :meth:`ENMPC.law`); 30 instants (3 s) per family:
 
-Not yet here: the omni robot and CasADi/IPOPT on the same finite-horizon problem.
+- ``pendulum_T1.5_k1``, ``pendulum_T1.5_k2``: SPEC §2 Ex. 1, :func:`pendulum_enmpc` with
+  T = 1.5 s and guide order k = 1, 2 (3 and 6 parameters), from x0 = (-1, 2);
+- ``omni``: SPEC §2 Ex. 2, :func:`experiments.omni_enmpc.omni_enmpc` (T = 3 s, 21 parameters,
+  the ball ``|u| <= 20`` inside the projection), from Table 4's first initial state.
+
+At each instant every optimiser minimises the same criterion, ``ENMPC.horizon_cost``, from the
+same warm start within ``|theta_i| <= bound``: the GA 50 x 50 (its rows are the driving loop's
+own optimisations), the controller's default CMA-ES (pendulum: 4.5 ms budget; omni:
+``sigma0 = 0.5`` under 60 ms) and, when ``import casadi`` works (not a project dependency),
+CasADi/IPOPT (exact Hessian) on the same finite-horizon problem written symbolically by
+:func:`symbolic_criterion`: the same ``theta`` parameterisation, Euler rollout, CLF
+constraint ``K_V(x) = {a.u <= b}`` and GPMN projection in closed form (pendulum: the
+halfspace, ``u = xi - max(a.xi - b, 0) a/|a|^2`` with ``fmax``; omni: the halfspace-ball
+projection of :func:`controllers.clf.project_rows` with ``if_else``), so IPOPT faces the kinks
+and branches as they are. The NLP is built once per family and re-solved with the parameters
+``(x, theta_last)``; only the solve is timed. Every optimiser's final ``theta`` is scored by the
+same numpy ``horizon_cost``.
+
+Rows per family and optimiser: median and p99 ms per optimisation (peer: the 5 ms target for
+the pendulum, the omni controller's 60 ms budget for the omni robot) and the relative criterion
+gap to the GA on the same instants, ``(J - J_GA) / |J_GA|``, mean and median (negative: lower
+than the GA); for IPOPT also the solves that did not report success (``failures``), those that
+ended at the warm start (``at_warm_start``: the criterion is flat wherever the projection is
+active, e.g. around ``theta = 0``) and the mean iteration count. Closed-loop rows (pendulum,
+T = 1.5, k = 1, 2, from x0 = (-1, 2)): ``J = int l dt`` of :func:`closed_loop_cost` over 20 s
+with the CMA-ES default beside the GA 50 x 50, and the GA beside the document's Table 1.
+``--quick``: 5 instants per family, 1 s closed loops (no Table 1 row). The target is <= 5 ms
+median at T = 1.5, k = 1 at a closed-loop cost no worse than the GA's.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import dataclasses
+import time
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from bench.common import emit, row
 from bench.common import parser as bench_parser
+from controllers.clf import CLFProblem
 from controllers.enmpc import (
+    ENMPC,
+    PENDULUM_TABLE1,
     PENDULUM_X0,
     Budget,
-    CMAESOptimiser,
     GeneticOptimiser,
+    Optimiser,
+    QuadraticStageCost,
+    closed_loop_cost,
     pendulum_enmpc,
+    pendulum_setting,
 )
-from plants.cartpole import CartPoleParams, pendulum_model
+from controllers.guides import BernsteinGuide
+from experiments.omni_enmpc import BUDGET_MS, OMNI_TABLE4, omni_enmpc
+from plants.cartpole import CartPoleParams
+from plants.nominal import ControlAffineModel
+
+T_PENDULUM = 1.5
+INSTANTS, QUICK_INSTANTS = 30, 5
+T_FINAL, QUICK_T_FINAL = 20.0, 1.0
+TARGET_MS = 5.0
+HOLD_STEPS, HOLD_H = 10, 0.01
+IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                 "show_eval_warnings": False}
+A_ZERO = 1e-30
+"""``|a|^2`` below this counts as ``a = 0`` (``controllers.clf``'s threshold)."""
+AT_START_TOL = 1e-6
+"""IPOPT "ended at the warm start": ``max |theta - theta_last| <= AT_START_TOL * bound``."""
+
+SymbolicDynamics = Callable[[Any], tuple[Any, Any]]
 
 
-def sampled_problems(T: float, order: int, count: int) -> list[tuple[Any, np.ndarray]]:
-    """``count`` (controller, state) optimisation instants along a GA-driven closed loop."""
-    controller = pendulum_enmpc(T, order, GeneticOptimiser())
-    model = pendulum_model(CartPoleParams(), printed=False)
-    x = np.array(PENDULUM_X0[0])
-    out = []
+class Instant(NamedTuple):
+    """One optimisation instant and the driving GA's result there."""
+
+    theta_last: np.ndarray
+    x: np.ndarray
+    ga_ms: float
+    ga_cost: float
+
+
+@dataclasses.dataclass
+class Family:
+    """A problem family: instants, the controller that scores them (its own optimiser and
+    budget are the ``cma_es`` rows), the peer of the ms rows and the symbolic dynamics."""
+
+    name: str
+    controller: ENMPC
+    instants: list[Instant]
+    ms_peer: tuple[str, float]
+    dynamics: SymbolicDynamics
+
+
+# ----------------------------------------------------------------------- problems
+def closed_loop_instants(controller: ENMPC, x0: np.ndarray, count: int) -> list[Instant]:
+    """``count`` instants along the controller's paper-mode loop (its optimiser drives it).
+
+    At each instant: record ``(theta_last, x)``, :meth:`ENMPC.update`, then hold ``theta``
+    for ``HOLD_STEPS`` RK4 steps of ``HOLD_H`` with :meth:`ENMPC.law`.
+    """
+    x, out = np.asarray(x0, float).copy(), []
     for _ in range(count):
-        out.append((controller.theta.copy(), x.copy()))
+        theta = controller.theta.copy()
         controller.update(0.0, x)
-        for _ in range(10):  # 0.1 s of the GPMN law at 0.01 s (RK4)
-            u = controller.problem.gpmn(x, controller.guide(x, controller.theta))
-            x = model.rk4(x, u, 0.01)
+        out.append(Instant(theta, x.copy(), controller.last["opt_ms"],
+                           controller.last["predicted_cost"]))
+        for _ in range(HOLD_STEPS):
+            x = controller.model.rk4(x, controller.law(x), HOLD_H)
     return out
 
 
+def pendulum_family(order: int, count: int) -> Family:
+    """SPEC §2 Ex. 1 at T = 1.5 s, guide order ``order``, from ``PENDULUM_X0[0]``."""
+    driver = pendulum_enmpc(T_PENDULUM, order, GeneticOptimiser())
+    instants = closed_loop_instants(driver, np.array(PENDULUM_X0[0]), count)
+    return Family(
+        f"pendulum_T{T_PENDULUM}_k{order}", pendulum_enmpc(T_PENDULUM, order), instants,
+        ("target", TARGET_MS), pendulum_dynamics_sx(CartPoleParams()),
+    )
+
+
+def omni_family(count: int) -> Family:
+    """SPEC §2 Ex. 2 (:func:`omni_enmpc`) from Table 4's first initial state."""
+    driver = omni_enmpc()
+    driver.optimiser, driver.budget = GeneticOptimiser(), None
+    instants = closed_loop_instants(driver, np.array(OMNI_TABLE4[0][0], float), count)
+    scorer = omni_enmpc()
+    return Family("omni", scorer, instants, ("budget", BUDGET_MS),
+                  omni_dynamics_sx(scorer.model))
+
+
+def optimiser_run(family: Family, optimiser: Optimiser, budget: Budget | None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """``(ms, criterion)`` of ``optimiser`` on each instant of ``family``."""
+    c, ms, cost = family.controller, [], []
+    for inst in family.instants:
+        c.theta = inst.theta_last.copy()
+        res = optimiser.minimise(lambda th, s=inst.x: c.horizon_cost(s, th), c.theta,
+                                 c.bounds, budget)
+        ms.append(res.ms)
+        cost.append(res.cost)
+    return np.array(ms), np.array(cost)
+
+
+# ----------------------------------------------------------------- CasADi / IPOPT
+def pendulum_dynamics_sx(params: CartPoleParams, printed: bool = False) -> SymbolicDynamics:
+    """Symbolic :func:`controllers.enmpc.pendulum_batch_dynamics`: ``x -> (f (2,), g (2, 1))``."""
+    m, l, grav = params.pole_mass, params.half_length, params.gravity
+    a = 1.0 / (m + params.cart_mass)
+    c = m * a if printed else m * a / 2.0
+
+    def dyn(x: Any) -> tuple[Any, Any]:
+        import casadi as ca
+
+        s, co = ca.sin(x[0]), ca.cos(x[0])
+        den = 4.0 / 3.0 - m * a * co**2
+        f = ca.vertcat(x[1], ((grav / l) * s - 2.0 * c * x[1] ** 2 * s * co) / den)
+        return f, ca.vertcat(0, -(a / l) * co / den)
+
+    return dyn
+
+
+def omni_dynamics_sx(model: ControlAffineModel) -> SymbolicDynamics:
+    """Symbolic :func:`plants.omni.omni_model` read off ``model``: ``x -> (f (6,), g (6, 3))``.
+
+    ``f`` is ``model.f`` itself (plain arithmetic, so it accepts CasADi symbols); ``g`` is
+    ``model.g(0)`` with its ``x'`` and ``y'`` rows turned by the yaw ``x5`` (the wheel forces
+    turn with the body). :func:`check_dynamics` confirms both.
+    """
+    g0 = np.asarray(model.g(np.zeros(6)), float)
+
+    def dyn(x: Any) -> tuple[Any, Any]:
+        import casadi as ca
+
+        f = ca.vertcat(*model.f(np.array([x[i] for i in range(6)], dtype=object)))
+        c, s = ca.cos(x[4]), ca.sin(x[4])
+        rows = [ca.DM(g0[i:i + 1]) for i in range(6)]
+        rows[1], rows[3] = c * rows[1] - s * rows[3], s * rows[1] + c * rows[3]
+        return f, ca.vertcat(*rows)
+
+    return dyn
+
+
+def check_dynamics(dynamics: SymbolicDynamics, controller: ENMPC, seed: int = 3) -> None:
+    """Raise ``ValueError`` unless ``dynamics`` matches ``controller.model`` at random states."""
+    import casadi as ca
+
+    x = ca.SX.sym("x", controller.n)
+    fun = ca.Function("fg", [x], list(dynamics(x)))
+    for xr in np.random.default_rng(seed).uniform(-2.0, 2.0, (5, controller.n)):
+        f, g = (np.asarray(v) for v in fun(xr))
+        if not (np.allclose(f.ravel(), controller.model.f(xr), rtol=1e-12, atol=1e-12)
+                and np.allclose(g, controller.model.g(xr), rtol=1e-12, atol=1e-12)):
+            raise ValueError(f"symbolic dynamics differ from {controller.model.description}")
+
+
+def guide_sx(guide: BernsteinGuide, x: Any, theta: Any) -> Any:
+    """Symbolic ``xi(x, theta)`` of a :class:`BernsteinGuide`, shape ``(m,)``."""
+    import casadi as ca
+
+    z = [x[i] for i in range(guide.n_states)] + [1 - ca.sum1(x)]
+    terms, rests = [], guide.order - guide.exponents.sum(axis=1)
+    for coef, exps, rest in zip(guide.coefficients, guide.exponents, rests, strict=True):
+        term = coef
+        for zi, e in zip(z, [*exps, rest], strict=True):
+            term = term * zi**int(e) if e else term
+        terms.append(term)
+    basis, nt = ca.vertcat(*terms), guide.n_terms
+    return ca.vertcat(*[ca.dot(theta[j * nt:(j + 1) * nt], basis)
+                        for j in range(guide.m_inputs)])
+
+
+def halfspace_sx(a: Any, b: Any, xi: Any) -> Any:
+    """``xi - max(a.xi - b, 0) a/|a|^2``, no step where ``|a|^2 <= A_ZERO`` (``project_rows``)."""
+    import casadi as ca
+
+    aa = ca.dot(a, a)
+    flat = aa <= A_ZERO
+    return xi - ca.if_else(flat, 0, ca.fmax(ca.dot(a, xi) - b, 0) / ca.if_else(flat, 1, aa)) * a
+
+
+def _into_ball_sx(u: Any, radius: float) -> Any:
+    """``u`` scaled onto ``|u| <= radius`` (squared test: no NaN derivative at ``u = 0``)."""
+    import casadi as ca
+
+    uu = ca.dot(u, u)
+    return ca.if_else(uu <= radius**2, u, radius * u / ca.sqrt(ca.fmax(uu, 1e-300)))
+
+
+def _orthogonal_sx(a: Any) -> Any:
+    """Symbolic ``controllers.clf._orthogonal_unit``: ``e_argmin|a_i|`` minus its ``a`` part."""
+    import casadi as ca
+
+    eye = ca.DM.eye(a.shape[0])
+    e, best = eye[:, 0], ca.fabs(a[0])
+    for i in range(1, a.shape[0]):
+        e = ca.if_else(ca.fabs(a[i]) < best, eye[:, i], e)
+        best = ca.fmin(best, ca.fabs(a[i]))
+    w = e - ca.dot(e, a) / ca.fmax(ca.dot(a, a), 1e-300) * a
+    return w / ca.fmax(ca.norm_2(w), 1e-300)
+
+
+def ball_sx(radius: float) -> Callable[[Any, Any, Any], Any]:
+    """Symbolic :func:`controllers.clf.project_rows` with the ball ``|u| <= radius``.
+
+    The same branches with ``if_else``: the ball or the halfspace projection where one is
+    feasible, else the point of the sphere ``{a.u = b, |u| = R}`` nearest ``xi``; where the
+    set is empty, the steepest-decrease point ``-R a/|a|``. Norms are compared squared and
+    square roots sit inside the branches that need them (``if_else`` zeroes the other
+    branch's derivative), so no derivative taken is NaN.
+    """
+    import casadi as ca
+
+    r2 = radius**2
+
+    def project(a: Any, b: Any, xi: Any) -> Any:
+        aa, xa = ca.dot(a, a), ca.dot(xi, a)
+        flat = aa <= A_ZERO
+        safe = ca.if_else(flat, 1, aa)
+        ball = _into_ball_sx(xi, radius)
+        half = xi - ca.if_else(flat, 0, ca.fmax(xa - b, 0) / safe) * a
+        ball_ok = ca.dot(ball, a) <= b
+        both = ca.logic_and(ca.logic_not(ball_ok), ca.dot(half, half) > r2)
+        w = xi - xa / safe * a
+        ww = ca.dot(w, w)
+        small = ww <= 1e-24 * ca.fmax(ca.dot(xi, xi), 1)
+        w = ca.if_else(small, _orthogonal_sx(a), w / ca.sqrt(ca.fmax(ww, 1e-300)))
+        rest = r2 - b * b / safe
+        sphere = b / safe * a + ca.if_else(rest > 0, ca.sqrt(ca.fmax(rest, 1e-300)), 0) * w
+        out = ca.if_else(both, sphere, ca.if_else(ball_ok, ball, half))
+        empty = b < -radius * ca.sqrt(aa) - 1e-12 * (1 + ca.fabs(b))
+        steepest = ca.if_else(aa > 0, -radius * a / ca.sqrt(ca.fmax(aa, 1e-300)), ball)
+        return ca.if_else(empty, steepest, out)
+
+    return project
+
+
+def projection_sx(controller: ENMPC) -> Callable[[Any, Any, Any], Any]:
+    """The symbolic GPMN projection matching the controller's ``batch.project``."""
+    problem = controller.problem
+    if type(problem).tightening is not CLFProblem.tightening:
+        raise NotImplementedError("symbolic criterion: a plain CLFProblem (no tightening)")
+    if problem.u_box is None and problem.u_bound is None:
+        return halfspace_sx
+    if problem.u_box is None and problem.m > 1:
+        return ball_sx(problem.u_bound)
+    raise NotImplementedError("symbolic projection: no input limits, or a ball with m > 1")
+
+
+def symbolic_criterion(controller: ENMPC, dynamics: SymbolicDynamics) -> Any:
+    """``casadi.Function (theta, x0, theta_last) -> J``: ``controller.horizon_cost`` symbolically.
+
+    Same Euler rollout over ``controller.horizon`` steps of ``T_o``, ``K_V(x) = {a.u <= b}``
+    from the quadratic CLF, the GPMN projection of the guide value, stage cost
+    ``x'Qx + u'Ru`` (a :class:`QuadraticStageCost`) and ``(theta - theta_last)' Z (...)``.
+    """
+    import casadi as ca
+
+    if not isinstance(controller.stage_cost, QuadraticStageCost):
+        raise NotImplementedError("symbolic criterion: a QuadraticStageCost")
+    n, p, clf = controller.n, controller.p, controller.problem.clf
+    theta, x0, last = ca.SX.sym("theta", p), ca.SX.sym("x0", n), ca.SX.sym("theta_last", p)
+    big_p, q, r = (ca.DM(v) for v in (clf.p, controller.stage_cost.q, controller.stage_cost.r))
+    project = projection_sx(controller)
+    x, cost = x0, 0
+    for _ in range(controller.horizon):
+        f, g = dynamics(x)
+        vx = 2 * ca.mtimes(big_p, x)
+        a, b = ca.mtimes(g.T, vx), -clf.sigma_scale * ca.dot(x, x) - ca.dot(vx, f)
+        u = project(a, b, guide_sx(controller.guide, x, theta))
+        cost += controller.T_o * (ca.bilin(q, x, x) + ca.bilin(r, u, u))
+        x = x + controller.T_o * (f + ca.mtimes(g, u))
+    d = theta - last
+    cost += ca.bilin(ca.DM(controller.Z), d, d)
+    return ca.Function("enmpc_criterion", [theta, x0, last], [cost])
+
+
+def casadi_available() -> bool:
+    """Whether ``import casadi`` works (its rows are skipped otherwise)."""
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def ipopt_solver(family: Family) -> Any | None:
+    """IPOPT on :func:`symbolic_criterion` (parameters ``[x0, theta_last]``), or None."""
+    if not casadi_available():
+        return None
+    import casadi as ca
+
+    c = family.controller
+    check_dynamics(family.dynamics, c)
+    criterion = symbolic_criterion(c, family.dynamics)
+    theta, params = ca.SX.sym("theta", c.p), ca.SX.sym("params", c.n + c.p)
+    nlp = {"x": theta, "p": params, "f": criterion(theta, params[:c.n], params[c.n:])}
+    return ca.nlpsol("enmpc_ipopt", "ipopt", nlp, IPOPT_OPTIONS)
+
+
+def ipopt_run(family: Family, solver: Any) -> dict[str, np.ndarray]:
+    """IPOPT on each instant: solve ms, numpy criterion of its theta, success, iterations."""
+    c, out = family.controller, {"ms": [], "cost": [], "success": [], "iterations": [],
+                                 "at_start": []}
+    lo, hi = c.bounds
+    for inst in family.instants:
+        c.theta = inst.theta_last.copy()
+        start = time.perf_counter()
+        sol = solver(x0=c.theta, p=np.r_[inst.x, c.theta], lbx=lo, ubx=hi)
+        out["ms"].append(1e3 * (time.perf_counter() - start))
+        theta = np.asarray(sol["x"]).ravel()
+        stats = solver.stats()
+        out["cost"].append(float(c.horizon_cost(inst.x, theta)[0]))
+        out["success"].append(bool(stats["success"]))
+        out["iterations"].append(stats["iter_count"])
+        out["at_start"].append(np.max(np.abs(theta - c.theta)) <= AT_START_TOL * c.bound)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+# ------------------------------------------------------------------------- rows
+def gap_rows(prefix: str, cost: np.ndarray, ga_cost: np.ndarray) -> list[dict[str, Any]]:
+    """Mean and median relative criterion gap to the GA, ``(J - J_GA) / |J_GA|``."""
+    rel = (cost - ga_cost) / np.maximum(np.abs(ga_cost), 1e-9)
+    return [row(f"{prefix}/cost_gap_vs_ga", float(np.mean(rel)), "rel", "target", 0.0),
+            row(f"{prefix}/cost_gap_vs_ga_median", float(np.median(rel)), "rel", "target", 0.0)]
+
+
+def timing_rows(prefix: str, ms: np.ndarray, peer: tuple[str, float]) -> list[dict[str, Any]]:
+    """Median and p99 ms beside the family's peer."""
+    return [row(f"{prefix}/ms_median", float(np.median(ms)), "ms", *peer),
+            row(f"{prefix}/ms_p99", float(np.percentile(ms, 99)), "ms", *peer)]
+
+
+def family_rows(family: Family) -> list[dict[str, Any]]:
+    """GA, CMA-ES and (when available) IPOPT on ``family``'s instants."""
+    base = f"enmpc/{family.name}"
+    ga_cost = np.array([i.ga_cost for i in family.instants])
+    rows = timing_rows(f"{base}/ga_50x50", np.array([i.ga_ms for i in family.instants]),
+                       family.ms_peer)
+    c = family.controller
+    ms, cost = optimiser_run(family, c.optimiser, c.budget)
+    rows += timing_rows(f"{base}/cma_es", ms, family.ms_peer)
+    rows += gap_rows(f"{base}/cma_es", cost, ga_cost)
+    return rows + ipopt_rows(family, ga_cost)
+
+
+def ipopt_rows(family: Family, ga_cost: np.ndarray) -> list[dict[str, Any]]:
+    """IPOPT on ``family``: timing, gaps, failures, stalls, iterations (none without casadi)."""
+    solver = ipopt_solver(family)
+    if solver is None:
+        return []
+    base, n = f"enmpc/{family.name}/casadi_ipopt", len(family.instants)
+    r = ipopt_run(family, solver)
+    return [
+        *timing_rows(base, r["ms"], family.ms_peer),
+        *gap_rows(base, r["cost"], ga_cost),
+        row(f"{base}/failures", float(np.sum(~r["success"])), "count", "problems", n),
+        row(f"{base}/at_warm_start", float(np.sum(r["at_start"])), "count", "problems", n),
+        row(f"{base}/iterations_mean", float(np.mean(r["iterations"])), "iter", "problems", n),
+    ]
+
+
+def closed_loop_rows(order: int, t_final: float) -> list[dict[str, Any]]:
+    """Pendulum closed-loop ``J`` over ``t_final``: CMA-ES default vs GA 50 x 50 (vs document)."""
+    cost = pendulum_setting(order).stage_cost
+    x0 = np.array(PENDULUM_X0[0])
+    name = f"enmpc/pendulum_T{T_PENDULUM}_k{order}"
+    ga = closed_loop_cost(pendulum_enmpc(T_PENDULUM, order, GeneticOptimiser()), x0, cost,
+                          t_final=t_final).cost
+    cma = closed_loop_cost(pendulum_enmpc(T_PENDULUM, order), x0, cost, t_final=t_final).cost
+    label = f"closed_loop_J{t_final:g}s"
+    rows = [row(f"{name}/cma_es/{label}", cma, "J", "ga_50x50", ga)]
+    if t_final >= T_FINAL:
+        rows.append(row(f"{name}/ga_50x50/{label}", ga, "J", "document",
+                        PENDULUM_TABLE1[(T_PENDULUM, 0, order)]))
+    return rows
+
+
 def run(quick: bool = False) -> list[dict[str, Any]]:
-    rows = []
-    count = 8 if quick else 30
+    """All rows (module docstring); ``quick``: fewer instants, shorter closed loops."""
+    count = QUICK_INSTANTS if quick else INSTANTS
+    families = [lambda: pendulum_family(1, count), lambda: pendulum_family(2, count),
+                lambda: omni_family(count)]
+    rows = [r for make in families for r in family_rows(make())]
     for order in (1, 2):
-        problems = sampled_problems(1.5, order, count)
-        results: dict[str, dict[str, list[float]]] = {}
-        for name, make in (("ga_50x50", lambda: (GeneticOptimiser(), None)),
-                           ("cma_es", lambda: (CMAESOptimiser(), Budget(ms=4.5)))):
-            ms, costs = [], []
-            for theta, x in problems:
-                optimiser, budget = make()
-                controller = pendulum_enmpc(1.5, order, optimiser, budget=budget)
-                controller.theta = theta
-                res = optimiser.minimise(lambda th, c=controller, s=x: c.horizon_cost(s, th),
-                                         theta, controller.bounds, budget)
-                ms.append(res.ms)
-                costs.append(res.cost)
-            results[name] = {"ms": ms, "cost": costs}
-        ga, cma = (np.asarray(results[k]["cost"]) for k in ("ga_50x50", "cma_es"))
-        gap = float(np.mean((cma - ga) / np.maximum(np.abs(ga), 1e-9)))
-        for name, r in results.items():
-            rows.append(row(f"enmpc/pendulum_T1.5_k{order}/{name}/ms_median",
-                            float(np.median(r["ms"])), "ms", "target", 5.0))
-            rows.append(row(f"enmpc/pendulum_T1.5_k{order}/{name}/ms_p99",
-                            float(np.percentile(r["ms"], 99)), "ms", "target", 5.0))
-        rows.append(row(f"enmpc/pendulum_T1.5_k{order}/cma_es/cost_gap_vs_ga", gap, "rel",
-                        "target", 0.0))
+        rows += closed_loop_rows(order, QUICK_T_FINAL if quick else T_FINAL)
     return rows
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = bench_parser(__doc__, "fewer problems")
+    parser = bench_parser(__doc__, f"{QUICK_INSTANTS} instants, {QUICK_T_FINAL:g} s closed loops")
     args = parser.parse_args(argv)
     emit(run(args.quick), args.json)
+    if not (args.json or casadi_available()):
+        print("CasADi/IPOPT skipped: `import casadi` failed")
 
 
 if __name__ == "__main__":
