@@ -12,7 +12,7 @@ under the controller's own GPMN law, :meth:`ENMPC.law`); 30 instants (3 s) per f
 
 At each instant every optimiser minimises the same criterion, ``ENMPC.horizon_cost``, from the
 same warm start within ``|theta_i| <= bound``: the GA 50 x 50 (its rows are the driving loop's
-own optimisations), the controller's default CMA-ES (pendulum: 4.5 ms budget; omni:
+own optimisations), the controller's default CMA-ES (pendulum: 4.8 ms budget; omni:
 ``sigma0 = 0.5`` under 60 ms) and, when ``import casadi`` works (not a project dependency),
 CasADi/IPOPT (exact Hessian) on the same finite-horizon problem written symbolically by
 :func:`symbolic_criterion`: the same ``theta`` parameterisation, Euler rollout, CLF

@@ -59,6 +59,8 @@ PENDULUM_TABLE1 = {
     (1.5, 0, 1): 26.31, (1.5, 0, 2): 24.79, (1.5, 1, 1): 5.11, (1.5, 1, 2): 5.28,
 }
 """Document's Table 1: ``(T, index of x0 in PENDULUM_X0, k) -> J``."""
+PENDULUM_BUDGET_MS = 4.8
+"""Default time budget of the pendulum's CMA-ES per optimisation (target: 5 ms median)."""
 
 
 # --------------------------------------------------------------------------- batching
@@ -252,10 +254,19 @@ def _bernstein_basis(guide: BernsteinGuide) -> Callable[[np.ndarray], np.ndarray
 # ------------------------------------------------------------------------- optimisers
 @dataclasses.dataclass(frozen=True)
 class Budget:
-    """Hard limits of one optimisation: cost evaluations and wall time (ms)."""
+    """Hard limits of one optimisation: cost evaluations and wall time (ms).
+
+    The time limit is kept by prediction: a batch is started only if the elapsed time
+    plus the duration of the previous batch (:meth:`allows`) stays within ``ms``.
+    """
 
     evaluations: int = 2500
     ms: float = math.inf
+
+    def allows(self, evaluations: int, elapsed_ms: float, batch_ms: float) -> bool:
+        """Whether a batch that brings the count to ``evaluations`` and is expected to
+        take ``batch_ms`` fits after ``elapsed_ms``."""
+        return evaluations <= self.evaluations and elapsed_ms + batch_ms <= self.ms
 
 
 class OptimiseResult(NamedTuple):
@@ -333,14 +344,15 @@ class GeneticOptimiser:
         pop = rng.uniform(lo, hi, (ps, p))
         pop[0] = np.clip(theta0, lo, hi)
         cost = _safe(cost_batch(pop))
-        evals = ps
+        evals, batch_ms = ps, _ms(start)
         n_kids = ps - self.elite
         n_cross = round(self.crossover_fraction * n_kids)
         n_mut = n_kids - n_cross
         weights = 1.0 / np.sqrt(np.arange(1, ps + 1))
         wheel = np.cumsum(weights / weights.sum())
         for gen in range(1, self.generations):
-            if evals + n_kids > budget.evaluations or _ms(start) >= budget.ms:
+            gen_start = time.perf_counter()
+            if not budget.allows(evals + n_kids, _ms(start), batch_ms):
                 break
             order = np.argsort(cost, kind="stable")
             pop, cost = pop[order], cost[order]
@@ -357,6 +369,7 @@ class GeneticOptimiser:
             evals += n_kids
             pop = np.vstack([pop[: self.elite], kids])
             cost = np.concatenate([cost[: self.elite], kid_cost])
+            batch_ms = _ms(gen_start)
         best = int(np.argmin(cost))
         return OptimiseResult(pop[best].copy(), float(cost[best]), evals, _ms(start))
 
@@ -420,7 +433,7 @@ class CMAESOptimiser:
         ])
         scouts = np.clip(scouts, lo, hi)
         cost = _safe(cost_batch(scouts))
-        evals = self.scouts
+        evals, batch_ms = self.scouts, _ms(start) * lam / self.scouts
         best = int(np.argmin(cost))
         best_theta, best_cost = scouts[best].copy(), float(cost[best])
         mean = best_theta.copy()
@@ -437,7 +450,8 @@ class CMAESOptimiser:
         sigma, cov = self.sigma0, np.eye(n)
         pc, ps = np.zeros(n), np.zeros(n)
         for gen in range(self.generations):
-            if evals + lam > budget.evaluations or _ms(start) >= budget.ms or sigma < self.tol:
+            gen_start = time.perf_counter()
+            if sigma < self.tol or not budget.allows(evals + lam, _ms(start), batch_ms):
                 break
             eigval, basis = np.linalg.eigh(cov)
             sqrt_d = np.sqrt(np.maximum(eigval, 1e-20))
@@ -463,6 +477,7 @@ class CMAESOptimiser:
                 + cmu * (steps.T * w) @ steps
             )
             sigma *= math.exp((cs / damps) * (np.linalg.norm(ps) / chin - 1))
+            batch_ms = _ms(gen_start)
         return OptimiseResult(best_theta, best_cost, evals, _ms(start))
 
 
@@ -862,12 +877,12 @@ def pendulum_enmpc(
     """:class:`ENMPC` in the closest setting of SPEC §2 (``T_o = 0.1``, ``Z = 1e-4 I``).
 
     Without an ``optimiser`` the default :class:`CMAESOptimiser` runs under a hard
-    ``Budget(ms=4.5)`` unless ``budget`` is given (as many generations as fit: about
+    ``Budget(ms=4.8)`` unless ``budget`` is given (as many generations as fit: about
     ten at ``T = 0.6``, four at ``T = 1.5``).
     """
     s = pendulum_setting(order, printed)
     if optimiser is None and budget is None:
-        budget = Budget(evaluations=10**6, ms=4.5)
+        budget = Budget(evaluations=10**6, ms=PENDULUM_BUDGET_MS)
     return ENMPC(
         s.problem, s.guide, s.stage_cost, T, T_o=0.1, T_I=T_I, dt=0.01, Z=1e-4,
         optimiser=optimiser, bound=300.0, budget=budget, dynamics=s.dynamics,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -75,8 +77,22 @@ def test_budget_is_hard():
         assert np.all(np.abs(res.theta) <= 300.0)
 
 
+def test_time_budget_is_kept_by_prediction():
+    """No batch is started unless the elapsed time plus the last batch's duration fits:
+    with batches of at least 5 ms and 22 ms allowed, at most four batches run."""
+    ctrl = pendulum_enmpc(0.8, order=1)
+
+    def slow(th):
+        time.sleep(0.005)
+        return ctrl.horizon_cost(X0, th)
+
+    for opt, first, size in ((GeneticOptimiser(), 50, 48), (CMAESOptimiser(), 128, 48)):
+        res = opt.minimise(slow, np.zeros(3), ctrl.bounds, Budget(evaluations=10**6, ms=22.0))
+        assert res.evaluations <= first + 3 * size
+
+
 def test_cmaes_beats_ga_50x50_in_closed_loop_within_its_budget(setting):
-    # deterministic evaluation budget (the real-time default is Budget(ms=4.5))
+    # deterministic evaluation budget (the real-time default is Budget(ms=4.8))
     budget = Budget(evaluations=128 + 10 * 48)
     cma = closed_loop_cost(pendulum_enmpc(1.0, 1, CMAESOptimiser(), budget=budget), X0,
                            setting.stage_cost, t_final=8.0)
