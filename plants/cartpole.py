@@ -14,7 +14,11 @@ from plants.nominal import ControlAffineModel
 
 @dataclasses.dataclass(frozen=True)
 class CartPoleParams:
-    """Physical parameters (SI). The pole is a uniform rod of length ``2 * half_length``."""
+    """Physical parameters (SI). The pole is a uniform rod of length ``2 * half_length``.
+
+    ``rail_half_length`` bounds the cart: the slider's joint range is ``+/-`` it and the
+    rail and floor are drawn to match (a long rail leaves the cart free in practice).
+    """
 
     cart_mass: float = 8.0
     pole_mass: float = 2.0
@@ -23,6 +27,7 @@ class CartPoleParams:
     pole_damping: float = 0.0
     force_limit: float = 1000.0
     gravity: float = 9.8
+    rail_half_length: float = 5.0
 
 
 class CartPole(JointStatePlant):
@@ -60,6 +65,26 @@ class CartPole(JointStatePlant):
         spec.joint("slider").damping = [p.cart_damping, 0.0, 0.0]
         spec.joint("hinge").damping = [p.pole_damping, 0.0, 0.0]
         spec.actuator("force").ctrlrange = [-p.force_limit, p.force_limit]
+        self._edit_rail(spec)
+
+    def _edit_rail(self, spec: mujoco.MjSpec) -> None:
+        """Slider range, rail and floor for ``rail_half_length`` (the MJCF draws 5 m).
+
+        The floor keeps the MJCF's margin beyond each rail end and its checker squares
+        their size; the visualiser's clip planes, which MuJoCo scales with the model's
+        extent (hence with a long rail), keep the MJCF scene's distances.
+        """
+        half = self.params.rail_half_length
+        rail, floor, grid = spec.geom("rail"), spec.geom("floor"), spec.material("grid")
+        drawn = rail.fromto[3]
+        stretch = (floor.size[0] - drawn + half) / floor.size[0]
+        spec.joint("slider").range = [-half, half]
+        rail.fromto = [-half, 0, 0, half, 0, 0]
+        floor.size = [floor.size[0] * stretch, floor.size[1], floor.size[2]]
+        grid.texrepeat = [grid.texrepeat[0] * stretch, grid.texrepeat[1]]
+        scale = min(1.0, drawn / half)
+        spec.visual.map.znear *= scale
+        spec.visual.map.zfar *= scale
 
     # named accessors
     def cart_position(self) -> float:
@@ -77,8 +102,10 @@ class CartPole(JointStatePlant):
     @classmethod
     def _validate_params(cls, params: CartPoleParams) -> None:
         super()._validate_params(params)
-        if params.half_length <= 0 or params.force_limit <= 0:
-            raise PlantError(f"{cls.name}: half_length and force_limit must be > 0")
+        if min(params.half_length, params.force_limit, params.rail_half_length) <= 0:
+            raise PlantError(
+                f"{cls.name}: half_length, force_limit and rail_half_length must be > 0"
+            )
 
     # --------------------------------------------------------------- nominal models
     @property

@@ -77,3 +77,19 @@ def test_lqr_balances_from_tilt():
     p = plants.make("cartpole")
     traj = rollout(p, make_controller("lqr", p), None, 8.0, [0.0, 0.2, 0.0, 0.0])
     assert abs(traj.final_state[1]) < 1e-3 and abs(traj.final_state[0]) < 1e-2
+
+
+def test_rail_half_length_sets_the_slider_range():
+    from plants.errors import PlantError
+
+    default, long = plants.make("cartpole"), plants.make("cartpole", rail_half_length=50.0)
+    np.testing.assert_allclose(default.model.jnt_range[0], [-5.0, 5.0])
+    np.testing.assert_allclose(long.model.jnt_range[0], [-50.0, 50.0])
+    # the near clip plane keeps its distance (MuJoCo scales it with the model's extent)
+    near = [p.model.vis.map.znear * p.model.stat.extent for p in (default, long)]
+    assert near[1] == pytest.approx(near[0], rel=0.01)
+    long.reset([20.0, 0.0, 0.0, 0.0])  # outside the default rail
+    long.step([0.0])
+    assert long.cart_position() == pytest.approx(20.0)
+    with pytest.raises(PlantError, match="rail_half_length"):
+        plants.make("cartpole", rail_half_length=0.0)

@@ -1,18 +1,55 @@
-"""The pendulum GPMN-ENMPC experiment (paper mode, Table 1 quick subset)."""
+"""The pendulum GPMN-ENMPC experiment (quick subset: Table 1 T = 0.8, k = 1, one physics
+cell, one row each of Tables 2 and 3)."""
 
 from __future__ import annotations
 
 import json
+import math
+
+import pytest
 
 from experiments.cli import main
 
 
-def test_pendulum_enmpc_quick(tmp_path):
-    out = tmp_path / "enmpc"
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("enmpc") / "out"
     assert main(["run", "pendulum-enmpc", "--quick", "--out", str(out)]) == 0
-    m = json.loads((out / "metrics.json").read_text())["metrics"]
+    return out, json.loads((out / "metrics.json").read_text())["metrics"]
+
+
+def test_table1_paper_mode_and_pmn(quick):
+    _, m = quick
     for row in m["table1"]:  # T = 0.8: SPEC's prototype came within +/-2.2 %
         for cost in row["paper_mode"].values():
             assert abs(cost / row["document"] - 1) < 0.1
     assert 250 < m["pmn_cost_growth_from_(-1,2)"]["J(10 s)"] < 350  # SPEC: 303
     assert m["optimiser_ms_median"]["cma_es"] < m["optimiser_ms_median"]["ga_50x50"]
+
+
+def test_physics_mode_is_sane_and_reports_the_cart(quick):
+    out, m = quick
+    rows = [row for row in m["table1"] if row["physics_mode"]]
+    assert rows
+    for row in rows:
+        for name, cost in row["physics_mode"].items():
+            assert math.isfinite(cost)
+            assert 2 / 3 < cost / row["paper_mode"][name] < 1.5
+    for cart in m["physics_mode_cart"]:
+        assert cart["max_abs_cart_position_m"] > 5.0  # beyond the MJCF's 5 m rail
+        assert not cart["reached_rail"] and cart["saturated_samples"] == 0
+        assert math.isfinite(cart["final_cart_velocity_m_s"])
+    assert m["reduced_model_check"]["max_abs_error_rad_s2"] < 1e-8
+    assert (out / "fig7.png").stat().st_size > 0
+    assert (out / "pendulum_physics.mp4").stat().st_size > 0
+
+
+def test_tables_2_and_3_rows(quick):
+    _, m = quick
+    for table in ("table2", "table3"):
+        assert m[table]
+        for row in m[table]:
+            assert row["paper_mode"]["cost"] > 0 and row["paper_mode"]["ms_median"] > 0
+            assert {"case", "document", "euler_plant", "physics_mode"} <= set(row)
+    methods = {row["case"]["method"] for row in m["table3"]}
+    assert methods == {"primbs", "enmpc"}
