@@ -30,7 +30,9 @@ than the GA); for IPOPT also the solves that did not report success (``failures`
 ended at the warm start (``at_warm_start``: the criterion is flat wherever the projection is
 active, e.g. around ``theta = 0``) and the mean iteration count. Closed-loop rows (pendulum,
 T = 1.5, k = 1, 2, from x0 = (-1, 2)): ``J = int l dt`` of :func:`closed_loop_cost` over 20 s
-with the CMA-ES default beside the GA 50 x 50, and the GA beside the document's Table 1.
+with the CMA-ES default (repeated with 5 seeds, as its wall-time budget makes each loop
+differ: median, best and worst) beside the GA 50 x 50, and the GA beside the document's
+Table 1.
 ``--quick``: 5 instants per family, 1 s closed loops (no Table 1 row). The target is <= 5 ms
 median at T = 1.5, k = 1 at a closed-loop cost no worse than the GA's.
 """
@@ -49,9 +51,11 @@ from bench.common import parser as bench_parser
 from controllers.clf import CLFProblem
 from controllers.enmpc import (
     ENMPC,
+    PENDULUM_BUDGET_MS,
     PENDULUM_TABLE1,
     PENDULUM_X0,
     Budget,
+    CMAESOptimiser,
     GeneticOptimiser,
     Optimiser,
     QuadraticStageCost,
@@ -68,6 +72,7 @@ T_PENDULUM = 1.5
 INSTANTS, QUICK_INSTANTS = 30, 5
 T_FINAL, QUICK_T_FINAL = 20.0, 1.0
 TARGET_MS = 5.0
+CLOSED_LOOP_REPEATS = 5
 HOLD_STEPS, HOLD_H = 10, 0.01
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "show_eval_warnings": False}
@@ -409,16 +414,25 @@ def ipopt_rows(family: Family, ga_cost: np.ndarray) -> list[dict[str, Any]]:
     ]
 
 
-def closed_loop_rows(order: int, t_final: float) -> list[dict[str, Any]]:
-    """Pendulum closed-loop ``J`` over ``t_final``: CMA-ES default vs GA 50 x 50 (vs document)."""
+def closed_loop_rows(order: int, t_final: float, repeats: int) -> list[dict[str, Any]]:
+    """Pendulum closed-loop ``J`` over ``t_final``: CMA-ES default vs GA 50 x 50 (vs document).
+
+    The CMA-ES stops on wall time, so its loop is repeated ``repeats`` times with seeds
+    0, 1, ...: rows for the median, best and worst ``J`` (the GA is seeded and
+    deterministic).
+    """
     cost = pendulum_setting(order).stage_cost
     x0 = np.array(PENDULUM_X0[0])
     name = f"enmpc/pendulum_T{T_PENDULUM}_k{order}"
     ga = closed_loop_cost(pendulum_enmpc(T_PENDULUM, order, GeneticOptimiser()), x0, cost,
                           t_final=t_final).cost
-    cma = closed_loop_cost(pendulum_enmpc(T_PENDULUM, order), x0, cost, t_final=t_final).cost
+    budget = Budget(evaluations=10**6, ms=PENDULUM_BUDGET_MS)
+    cma = np.array([closed_loop_cost(pendulum_enmpc(T_PENDULUM, order, CMAESOptimiser(seed=s),
+                                                    budget=budget), x0, cost,
+                                     t_final=t_final).cost for s in range(repeats)])
     label = f"closed_loop_J{t_final:g}s"
-    rows = [row(f"{name}/cma_es/{label}", cma, "J", "ga_50x50", ga)]
+    rows = [row(f"{name}/cma_es/{label}_{stat}", float(fn(cma)), "J", "ga_50x50", ga)
+            for stat, fn in (("median", np.median), ("best", np.min), ("worst", np.max))]
     if t_final >= T_FINAL:
         rows.append(row(f"{name}/ga_50x50/{label}", ga, "J", "document",
                         PENDULUM_TABLE1[(T_PENDULUM, 0, order)]))
@@ -432,7 +446,8 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
                 lambda: omni_family(count)]
     rows = [r for make in families for r in family_rows(make())]
     for order in (1, 2):
-        rows += closed_loop_rows(order, QUICK_T_FINAL if quick else T_FINAL)
+        rows += closed_loop_rows(order, QUICK_T_FINAL if quick else T_FINAL,
+                                 1 if quick else CLOSED_LOOP_REPEATS)
     return rows
 
 
