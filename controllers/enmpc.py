@@ -571,7 +571,7 @@ class ENMPC(IntervalPolicy):
     optimiser : Optimiser
         Any optimiser; the GPMN law keeps the loop stable whatever it returns.
     bound : float
-        ``|theta_i| <= bound``.
+        ``|theta_i| <= bound`` (intersected with ``guide.bounds``).
     budget : Budget, optional
         Per-optimisation limits passed to the optimiser.
     dynamics : callable, optional
@@ -599,12 +599,13 @@ class ENMPC(IntervalPolicy):
         self.Z = as_matrix(Z, (self.p, self.p), "Z")
         self.optimiser = optimiser or CMAESOptimiser()
         self.bound, self.budget = float(bound), budget
-        self.bounds = (np.full(self.p, -self.bound), np.full(self.p, self.bound))
+        limits = np.asarray(guide.bounds, float)
+        self.bounds = (np.maximum(limits[:, 0], -self.bound), np.minimum(limits[:, 1], self.bound))
         dynamics = dynamics or model_batch_dynamics(self.model, self.n)
         self.batch = BatchGPMN(problem, dynamics, self.n)
         self.xi = pair_guide(guide, self.n)
-        self.theta0 = np.zeros(self.p) if theta0 is None else np.clip(
-            as_vector(theta0, self.p, "theta0"), -self.bound, self.bound)
+        self.theta0 = np.clip(np.zeros(self.p) if theta0 is None
+                              else as_vector(theta0, self.p, "theta0"), *self.bounds)
         self.theta = self.theta0.copy()
 
     def reset(self) -> None:

@@ -27,8 +27,9 @@ class BernsteinGuide:
     two states); :attr:`exponents` lists them. ``xi_j = theta[j] . basis(x)`` with
     ``theta`` of shape ``(m, n_terms)`` flattened row-major.
 
-    Note ``xi(0) = theta[:, 0]``, not 0: the document's Proposition III assumes
-    ``xi(0) = 0``, its examples use this basis as printed.
+    Note ``xi(0) = theta[:, 0]`` (only the term ``(1 - sum x)^k`` is nonzero at the origin),
+    not 0: the document's Proposition III assumes ``xi(0) = 0``, its examples use this basis
+    as printed; ``vanish_at_origin`` fixes ``theta[:, 0] = 0`` through :attr:`bounds`.
 
     Parameters
     ----------
@@ -40,9 +41,12 @@ class BernsteinGuide:
         Number of inputs ``m``.
     bound : float
         Box bound ``|theta_i| <= bound`` for the optimiser (SPEC §2: 300 worked).
+    vanish_at_origin : bool
+        Bound the origin terms ``theta[:, 0]`` to 0, so that ``xi(0) = 0``.
     """
 
-    def __init__(self, n_states: int, order: int, m_inputs: int = 1, bound: float = 300.0) -> None:
+    def __init__(self, n_states: int, order: int, m_inputs: int = 1, bound: float = 300.0,
+                 vanish_at_origin: bool = False) -> None:
         if n_states < 1 or order < 0 or m_inputs < 1:
             raise ControllerError(
                 f"need n_states >= 1, order >= 0, m_inputs >= 1; got {n_states}, {order}, "
@@ -52,6 +56,7 @@ class BernsteinGuide:
             raise ControllerError(f"bound must be positive and finite, got {bound}")
         self.n_states, self.order, self.m_inputs = int(n_states), int(order), int(m_inputs)
         self.bound = float(bound)
+        self.vanish_at_origin = bool(vanish_at_origin)
         exps = [
             e
             for degree in range(order + 1)
@@ -81,8 +86,12 @@ class BernsteinGuide:
 
     @property
     def bounds(self) -> np.ndarray:
-        """``(n_params, 2)`` array of ``(-bound, bound)`` pairs (scipy-style bounds)."""
-        return np.tile([-self.bound, self.bound], (self.n_params, 1))
+        """``(n_params, 2)`` array of ``(-bound, bound)`` pairs (scipy-style bounds); ``(0, 0)``
+        for the origin terms with ``vanish_at_origin``."""
+        out = np.tile([-self.bound, self.bound], (self.n_params, 1))
+        if self.vanish_at_origin:
+            out[:: self.n_terms] = 0.0
+        return out
 
     def basis(self, x: np.ndarray) -> np.ndarray:
         """Basis values, shape ``(..., n_terms)`` for ``x`` of shape ``(..., n)``."""

@@ -23,9 +23,11 @@ our copy), and they differ in the virtual input ``v`` of the two 4th-order chain
   document eq. 35) of ``V = z' blkdiag(P4, P4) z`` with ``sigma = SIGMA |z|^2``,
   attenuation ``GAMMA`` of the residual attitude disturbance ``w`` (entering as
   ``D(s) w``) to the output ``h = 0.1 [x, y]``, and an order-1 Bernstein guide over the
-  eight chain states for the two snaps (18 parameters, the document's theta_1..18),
-  warm-started at the FL law and re-optimised every ``T_I = 1 s`` over ``T = 2 s`` by
-  CMA-ES (GA 50 x 50 as the document's baseline in the full run).
+  eight chain states for the two snaps (18 parameters, the document's theta_1..18, of which
+  the two constant terms are held at 0 so that ``xi(0) = 0`` as Proposition III requires:
+  free, they bias the hover and cost 0.8 % of the index), warm-started at the FL law and
+  re-optimised every ``T_I = 1 s`` over ``T = 2 s`` by CMA-ES (GA 50 x 50 as the
+  document's baseline in the full run).
 
 Deviations from the printed settings, with the reasons measured:
 
@@ -160,7 +162,7 @@ def hinf_enmpc(plant: Any, optimiser: Optimiser | None = None,
         chains.disturbance_matrix, h=lambda z: OUTPUT_GAIN * z[:, [0, 4]],
         on_empty="steepest",
     )
-    guide = BernsteinGuide(8, 1, 2, bound=THETA_BOUND)
+    guide = BernsteinGuide(8, 1, 2, bound=THETA_BOUND, vanish_at_origin=True)
     if optimiser is None:
         optimiser = CMAESOptimiser(**CMA)
     if budget is None and isinstance(optimiser, CMAESOptimiser):

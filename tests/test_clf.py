@@ -262,6 +262,14 @@ def test_hinf_gpmn_closed_form_and_condition(pendulum):
 
 
 # ---------------------------------------------------------------- Bernstein guides
+def test_bernstein_guide_can_vanish_at_the_origin():
+    guide = BernsteinGuide(3, 2, 2, bound=5.0, vanish_at_origin=True)
+    lo, hi = guide.bounds.T
+    theta = np.random.default_rng(0).uniform(lo, hi)
+    np.testing.assert_array_equal(guide(np.zeros(3), theta), [0.0, 0.0])
+    assert np.sum(hi == 0) == 2 and np.all(hi[hi > 0] == 5.0)
+
+
 @pytest.mark.parametrize("n,k", [(1, 3), (2, 1), (2, 2), (3, 3), (6, 1)])
 def test_bernstein_partition_of_unity(n, k):
     guide = BernsteinGuide(n, k)
