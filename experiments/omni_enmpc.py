@@ -62,14 +62,19 @@ above ~0.24 makes ``K_V`` empty near the origin, P's yaw block); Table 4's state
 by 0.1 (within traction, but no longer Table 4); a heavier robot or more friction (the
 acceleration limit ``mu g`` does not depend on the mass; ``mu = 1`` is already high).
 
+The physics-mode ENMPC holds the guide's constant terms at 0
+(``BernsteinGuide(vanish_at_origin=True)``, ``xi(0) = 0``): with the printed basis its
+constant terms left a yaw offset near the origin (0.36-0.47 rad at 15 s from the first
+state, also on the derived model without MuJoCo, so a property of the method on this model:
+damping 0.26 instead of the printed 2.37, yaw gain 10.7 instead of 1.41); with them at 0 the
+first state ends at ``|x| = 0.03``, ``J`` 4002 instead of 3997. Paper mode keeps the printed
+basis (Table 4's comparison; with ``xi(0) = 0`` its first state costs 1253.8 instead of
+1215.3 and ends at ``|x| = 0.005`` instead of 0.09).
+
 Findings (physics): the saturated braking phase, the same for both laws, dominates ``J``
-(2.6-3.3x paper mode); ENMPC ends within 0-2 % of FL, below it in one case of ten in one
-full run and in none in another. ENMPC leaves a slow yaw tail (0.47 rad at 15 s from the
-first state) and its torques chatter after the saturated phase; both occur on the derived
-model without MuJoCo too (paper-mode closed loop with the traction ball: yaw 0.47 rad,
-total variation of ``u`` over 3-8 s 12x FL's), so they belong to the method on this model
-(damping 0.26 instead of the printed 2.37, yaw gain 10.7 instead of 1.41), not to the
-physics. Run-to-run variation comes from the wall-clock budget.
+(2.6-3.3x paper mode); ENMPC ends within 0-2 % of FL, and its torques chatter after the
+saturated phase (re-planned every 0.1 s on the full traction ball). Run-to-run variation
+comes from the wall-clock budget.
 
 Outputs: ``metrics.json``; ``responses.png`` (x, y, phi, torques of the first state, paper
 and physics); ``paths.png`` (x-y paths of every case); ``physics_enmpc.npz`` and
@@ -225,12 +230,14 @@ def omni_problem(model: ControlAffineModel | None = None,
 
 
 def omni_enmpc(seed: int = 0, budget_ms: float = BUDGET_MS, T: float = HORIZON,
-               problem: CLFProblem | None = None, dt: float = 0.01) -> ENMPC:
+               problem: CLFProblem | None = None, dt: float = 0.01,
+               vanish_at_origin: bool = False) -> ENMPC:
     """The GPMN-ENMPC of the module docstring on ``problem`` (default :func:`omni_problem`),
-    law sampled every ``dt``."""
+    law sampled every ``dt``; ``vanish_at_origin`` holds the guide's constant terms at 0."""
     problem = problem or omni_problem()
+    guide = BernsteinGuide(6, 1, 3, bound=THETA_BOUND, vanish_at_origin=vanish_at_origin)
     return ENMPC(
-        problem, BernsteinGuide(6, 1, 3, bound=THETA_BOUND), stage_cost(), T,
+        problem, guide, stage_cost(), T,
         T_o=0.1, T_I=T_I, dt=dt, Z=0.1,
         optimiser=CMAESOptimiser(sigma0=CMA_SIGMA0, explore=CMA_EXPLORE, seed=seed),
         bound=THETA_BOUND, budget=Budget(evaluations=10**6, ms=budget_ms),
@@ -268,7 +275,7 @@ def physics_controllers(plant: OmniRobot, u_bound: float, seed: int, budget_ms: 
     return {
         "fl": FLPolicy(omni_problem(model, u_bound), saturate=True, h=plant.dt),
         "enmpc": omni_enmpc(seed, budget_ms, problem=omni_problem(model, u_bound),
-                            dt=plant.dt),
+                            dt=plant.dt, vanish_at_origin=True),
     }
 
 
