@@ -116,6 +116,9 @@ class CLFProblem:
         self.model = model
         self.clf = clf
         self.m = len(model.input_names)
+        if clf.n != len(model.state_names):
+            raise ControllerError(f"the CLF has {clf.n} states, the model "
+                                  f"{len(model.state_names)}")
         if u_bound is not None and u_box is not None:
             raise ControllerError("give at most one of u_bound and u_box")
         if u_bound is not None and not (np.isfinite(u_bound) and u_bound > 0):
@@ -134,6 +137,8 @@ class CLFProblem:
         """``K_V(x) = {u : a.u <= b}``, ``a = V_x g`` (shape ``(m,)``),
         ``b = -sigma - V_x f - tightening(x)``."""
         x = np.asarray(x, dtype=float)
+        if x.shape != (self.clf.n,) or not np.all(np.isfinite(x)):
+            raise ControllerError(f"x must be {self.clf.n} finite values, got {x.tolist()}")
         vx = self.clf.gradient(x)
         a = vx @ np.asarray(self.model.g(x), dtype=float)
         b = -float(self.clf.sigma(x)) - float(vx @ np.asarray(self.model.f(x), dtype=float))
@@ -166,6 +171,8 @@ class CLFProblem:
         """
         a = np.asarray(a, dtype=float)
         xi = np.asarray(xi, dtype=float)
+        if a.shape != (self.m,):
+            raise ControllerError(f"a must have shape ({self.m},), got {a.shape}")
         if xi.shape[-1] != self.m or xi.ndim > 2:
             raise ControllerError(
                 f"xi must have shape ({self.m},) or (B, {self.m}), got {xi.shape}"
@@ -183,7 +190,19 @@ class CLFProblem:
 
         See :func:`project_rows`; empty sets raise or are counted per :attr:`on_empty`.
         Returns the projections and the boolean mask of rows whose set was empty.
+
+        Raises
+        ------
+        ControllerError
+            On wrong shapes or non-finite values, or an empty set with ``on_empty="raise"``.
         """
+        a, b, xi = (np.asarray(v, dtype=float) for v in (a, b, xi))
+        rows = xi.shape[0] if xi.ndim == 2 else -1
+        if xi.shape != (rows, self.m) or a.shape != xi.shape or b.shape != (rows,):
+            raise ControllerError(f"need a, xi of shape (B, {self.m}) and b of shape (B,); "
+                                  f"got {a.shape}, {xi.shape}, {b.shape}")
+        if not all(np.all(np.isfinite(v)) for v in (a, b, xi)):
+            raise ControllerError("a, b and xi must be finite")
         out, empty = project_rows(a, b, xi, self.u_bound, self.u_box)
         if np.any(empty):
             if self.on_empty == "raise":
@@ -191,7 +210,7 @@ class CLFProblem:
                 raise ControllerError(
                     f"admissible set K_V(x) ∩ U is empty: min over U of V_x g u = "
                     f"{_min_over_u(a[i], self.u_bound, self.u_box):.6g} > {b[i]:.6g} "
-                    "= -sigma - V_x f"
+                    "= -sigma - V_x f (- the H-inf tightening)"
                 )
             self.empty_events += int(np.sum(empty))
         return out, empty
@@ -243,6 +262,7 @@ class CLFProblem:
             "sigma_scale": self.clf.sigma_scale,
             "u_bound": self.u_bound,
             "u_box": None if self.u_box is None else [v.tolist() for v in self.u_box],
+            "on_empty": self.on_empty,
         }
 
 
@@ -349,7 +369,10 @@ def project_rows(
         return xi - step[:, None] * a, flat & (b < 0.0)
     safe = np.where(flat, 1.0, aa)
     empty = b < _min_over_u_rows(a, u_bound, u_box) - 1e-12 * (1.0 + np.abs(b))
-    if u_bound is not None:
+    if u_bound is not None and xi.shape[1] == 1:
+        radius = np.array([u_bound])
+        out = _halfspace_interval(a[:, 0], b, xi[:, 0], -radius, radius)[:, None]
+    elif u_bound is not None:
         out = _halfspace_ball(a, b, aa, safe, xi, u_bound)
     elif u_box is not None and xi.shape[1] == 1:
         out = _halfspace_interval(a[:, 0], b, xi[:, 0], *u_box)[:, None]

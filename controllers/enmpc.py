@@ -176,16 +176,26 @@ class BatchGPMN:
     def __init__(self, problem: CLFProblem, dynamics: BatchDynamics, n: int) -> None:
         self.problem = problem
         self.dynamics = dynamics
-        self.two_p = 2.0 * problem.clf.p
-        self.sigma_scale = problem.clf.sigma_scale
+        clf = problem.clf
+        # QuadraticCLF's own V_x = 2 P x and sigma = s |x|^2 are inlined (the hot path)
+        self.quadratic = (isinstance(clf, QuadraticCLF)
+                          and type(clf).gradient is QuadraticCLF.gradient
+                          and type(clf).sigma is QuadraticCLF.sigma)
+        self.grad = vectorise(clf.gradient, n)
+        self.sigma = vectorise(clf.sigma, n)
         self.tightened = type(problem).tightening is not CLFProblem.tightening
 
     def constraint(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(f, g, a, b)`` at ``x (B, n)``: dynamics and ``K_V = {u: a.u <= b}``."""
         f, g = self.dynamics(x)
-        vx = x @ self.two_p  # V_x of the quadratic CLF
+        clf = self.problem.clf
+        if self.quadratic:
+            vx = x @ (2.0 * clf.p)
+            sigma = clf.sigma_scale * np.einsum("bn,bn->b", x, x)
+        else:
+            vx, sigma = self.grad(x), self.sigma(x).reshape(-1)
         a = np.einsum("bn,bnm->bm", vx, g)
-        b = np.einsum("bn,bn->b", x, x) * -self.sigma_scale - np.einsum("bn,bn->b", vx, f)
+        b = -sigma - np.einsum("bn,bn->b", vx, f)
         if self.tightened:
             b -= self.problem.tightening(x)
         return f, g, a, b
@@ -254,10 +264,12 @@ def _bernstein_basis(guide: BernsteinGuide) -> Callable[[np.ndarray], np.ndarray
 # ------------------------------------------------------------------------- optimisers
 @dataclasses.dataclass(frozen=True)
 class Budget:
-    """Hard limits of one optimisation: cost evaluations and wall time (ms).
+    """Limits of one optimisation: cost evaluations and wall time (ms).
 
-    The time limit is kept by prediction: a batch is started only if the elapsed time
-    plus the duration of the previous batch (:meth:`allows`) stays within ``ms``.
+    The evaluation limit is hard (an optimiser refuses a budget smaller than its first
+    batch). The time limit is kept by prediction: a batch is started only if the elapsed
+    time plus the duration of the previous batch (:meth:`allows`) stays within ``ms``, so a
+    run overruns only when a batch takes longer than the one before it.
     """
 
     evaluations: int = 2500
@@ -343,6 +355,7 @@ class GeneticOptimiser:
         ps, p = self.population, theta0.size
         pop = rng.uniform(lo, hi, (ps, p))
         pop[0] = np.clip(theta0, lo, hi)
+        _check_first_batch(budget, ps)
         cost = _safe(cost_batch(pop))
         evals, batch_ms = ps, _ms(start)
         n_kids = ps - self.elite
@@ -432,8 +445,9 @@ class CMAESOptimiser:
             mean + self.sigma0 * rng.standard_normal((self.scouts - 1 - n_far, n)),
         ])
         scouts = np.clip(scouts, lo, hi)
+        _check_first_batch(budget, self.scouts)
         cost = _safe(cost_batch(scouts))
-        evals, batch_ms = self.scouts, _ms(start) * lam / self.scouts
+        evals, batch_ms = self.scouts, _ms(start)  # batch time hardly depends on its size
         best = int(np.argmin(cost))
         best_theta, best_cost = scouts[best].copy(), float(cost[best])
         mean = best_theta.copy()
@@ -479,6 +493,12 @@ class CMAESOptimiser:
             sigma *= math.exp((cs / damps) * (np.linalg.norm(ps) / chin - 1))
             batch_ms = _ms(gen_start)
         return OptimiseResult(best_theta, best_cost, evals, _ms(start))
+
+
+def _check_first_batch(budget: Budget, size: int) -> None:
+    if budget.evaluations < size:
+        raise ControllerError(f"the evaluation budget {budget.evaluations} is smaller than "
+                              f"the optimiser's first batch of {size}")
 
 
 def _ms(start: float) -> float:
@@ -591,6 +611,8 @@ class ENMPC(IntervalPolicy):
         theta0: np.ndarray | None = None,
     ) -> None:
         super().__init__(problem, T_I, dt)
+        if not (np.isfinite(bound) and bound > 0):
+            raise ControllerError(f"bound must be positive and finite, got {bound}")
         self.n = len(self.model.state_names)
         self.guide, self.stage_cost = guide, stage_cost
         self.T, self.T_o = float(T), float(T_o)

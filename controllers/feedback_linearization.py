@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import Controller, ControllerError
+from controllers.base import Controller, ControllerError, as_vector
 from plants.nominal import ControlAffineModel
 
 
@@ -106,7 +106,7 @@ class HelicopterChains:
 
     def __init__(self, gravity: float, known_acceleration: Any = (0.0, 0.0)) -> None:
         self.gravity = float(_check_gains([gravity], 1, "HelicopterChains gravity")[0])
-        self.known = np.asarray(known_acceleration, float).reshape(2)
+        self.known = as_vector(known_acceleration, 2, "known_acceleration")
 
     def z(self, s: np.ndarray) -> np.ndarray:
         """``z = T(s)`` for states ``s (..., 8) = [x, x', y, y', theta, theta', phi, phi']``."""
@@ -180,7 +180,7 @@ class HelicopterChains:
         b = np.zeros((8, 2))
         b[3, 0] = b[7, 1] = 1.0
         return ControlAffineModel(
-            lambda z: z @ a.T, lambda z: b,
+            lambda z: z @ a.T, lambda z: np.broadcast_to(b, np.shape(z)[:-1] + b.shape),
             ("x", "x_rate", "x_acc", "x_jerk", "y", "y_rate", "y_acc", "y_jerk"),
             ("x_snap", "y_snap"), from_plant_state=self.z,
             description="helicopter hover model in feedback-linearising coordinates",
@@ -198,7 +198,9 @@ class HelicopterFL(Controller):
     ``d_hat_k = (omega_k - omega_{k-1}) / dt - alpha_{k-1}`` from the measured pitch and
     roll rates (exact, one sample late, for a disturbance held per sample on the nominal
     model; it also absorbs the model error of the attitude dynamics), used when
-    ``estimate_dt`` is set.
+    ``estimate_dt`` is set. The torques are clipped to ``torque_limit`` here and
+    ``alpha_{k-1}`` is the applied (clipped) acceleration, so a saturated sample is not
+    mistaken for a disturbance.
 
     Parameters
     ----------
@@ -211,16 +213,21 @@ class HelicopterFL(Controller):
         Virtual-input law ``v = inner.compute(t, y, r)``.
     estimate_dt : float, optional
         Sample time of the disturbance estimate (``None``: no estimate).
+    torque_limit : array_like, optional
+        Pitch and roll torque limits (N m, the plant's); default unlimited.
     """
 
     name = "fl-helicopter"
 
     def __init__(self, chains: HelicopterChains, inertia: Any,
                  gains: Any = (16.0, 32.0, 24.0, 8.0), inner: Controller | None = None,
-                 estimate_dt: float | None = None) -> None:
+                 estimate_dt: float | None = None, torque_limit: Any = np.inf) -> None:
         super().__init__()
         self.chains = chains
         self.inertia = _check_gains(inertia, 2, "HelicopterFL inertia")
+        self.torque_limit = np.broadcast_to(np.asarray(torque_limit, float), (2,)).copy()
+        if np.any(np.isnan(self.torque_limit)) or np.any(self.torque_limit <= 0):
+            raise ControllerError(f"torque_limit must be positive, got {torque_limit!r}")
         self.gains = _check_gains(gains, 4, "HelicopterFL")
         self.inner = inner
         if estimate_dt is not None and not estimate_dt > 0:
@@ -254,9 +261,10 @@ class HelicopterFL(Controller):
     def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
         d_hat = self.disturbance_estimate(y)
         alpha = self.chains.attitude_acceleration(y, self.virtual_input(t, y, r)) - d_hat
-        self._previous = (y[[5, 7]].copy(), alpha)
+        torque = np.clip(self.inertia * alpha, -self.torque_limit, self.torque_limit)
+        self._previous = (y[[5, 7]].copy(), torque / self.inertia)
         self.stats.update(d_hat_pitch=float(d_hat[0]), d_hat_roll=float(d_hat[1]))
-        return self.inertia * alpha
+        return torque
 
     def describe(self) -> dict[str, Any]:
         return {"controller": self.name, "gains": self.gains.tolist(),

@@ -150,7 +150,7 @@ def _chains(plant: Any) -> HelicopterChains:
 def fl_controller(plant: Any, pole: float = FL_POLE) -> HelicopterFL:
     """The FL baseline with all chain poles at ``-pole`` and the disturbance estimate."""
     return HelicopterFL(_chains(plant), _inertia(plant), gains=chain_gains(pole),
-                        estimate_dt=plant.dt)
+                        estimate_dt=plant.dt, torque_limit=plant.u_max)
 
 
 def hinf_enmpc(plant: Any, optimiser: Optimiser | None = None,
@@ -170,7 +170,8 @@ def hinf_enmpc(plant: Any, optimiser: Optimiser | None = None,
     inner = ENMPC(problem, guide, ChainIndex(chains), HORIZON, T_o=T_O, T_I=T_I,
                   dt=plant.dt, Z=Z_WEIGHT, optimiser=optimiser, bound=THETA_BOUND,
                   budget=budget, theta0=guide_parameters(guide, chain_gains(FL_POLE)))
-    return HelicopterFL(chains, _inertia(plant), inner=inner, estimate_dt=plant.dt)
+    return HelicopterFL(chains, _inertia(plant), inner=inner, estimate_dt=plant.dt,
+                        torque_limit=plant.u_max)
 
 
 def evaluate(plant: Any, controller: HelicopterFL, duration: float) -> tuple[dict, Trajectory]:
@@ -189,7 +190,8 @@ def evaluate(plant: Any, controller: HelicopterFL, duration: float) -> tuple[dic
         "max_position_error_after_5s_m": float(np.abs(pos[settled]).max()),
         "final_attitude_rad": traj.final_state[[4, 6]].tolist(),
         "max_torque_nm": float(np.abs(traj.u_applied).max()),
-        "saturated_samples": int(traj.saturated.any(axis=1).sum()),
+        "saturated_samples": int((np.abs(traj.u_applied) >= plant.u_max - 1e-9).any(axis=1)
+                                 .sum()),
     }
     if inner is not None:
         out.update(empty_admissible_set_events=inner.problem.empty_events,

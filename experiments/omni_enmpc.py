@@ -15,7 +15,7 @@ continuous state feedback, the cost as an extra RK4 state, stop at ``|x| < 1e-3`
   (21 parameters, ``|theta_i| <= THETA_BOUND``), ``Z = 0.1 I``, ``T_I = 0.1``,
   ``T = 3.0`` s with ``T_o = 0.1`` (30 Euler steps), CMA-ES (``sigma0 = 0.5``, 10 %
   of the scouts uniform over the bounds, seeded) under a budget of ``BUDGET_MS = 60`` ms
-  per optimisation (checked between batches, so a run overshoots by up to one batch).
+  per optimisation (a batch starts only if it is predicted to end within the budget).
   Tuning (first states): ``T = 1`` left theta at 0 (PMN, J ~ 5800, worse than FL); the
   default CMA-ES step (10) and bound (100) saturate the guide and never beat theta = 0;
   ``T = 2, 3`` with ``sigma0 = 0.5``, ``|theta| <= 10`` beat FL and the document.

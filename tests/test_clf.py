@@ -190,8 +190,9 @@ def test_empty_admissible_sets():
 
 @pytest.mark.parametrize("kind", ["free", "ball", "box1", "box3"])
 def test_row_projection_matches_single_projection_and_flags_empty_sets(kind):
-    """``project_rows`` with a different halfspace per row == ``CLFProblem.project`` row
-    by row (itself checked against SLSQP above); empty rows get ``argmin_U a.u``."""
+    """``project_rows`` with a different halfspace per row agrees with the single-row
+    projection (checked against SLSQP above, the independent reference); empty rows get
+    ``argmin_U a.u``."""
     rng = np.random.default_rng(3)
     m = 1 if kind == "box1" else 3
     limits = {"free": {}, "ball": {"u_bound": 20.0},
@@ -215,6 +216,24 @@ def test_row_projection_matches_single_projection_and_flags_empty_sets(kind):
     counting = CLFProblem(problem.model, problem.clf, on_empty="steepest", **limits[kind])
     counting.project_rows(a, b, xi)
     assert counting.empty_events == int(empty.sum())
+
+
+def test_one_input_ball_is_an_interval_and_bad_values_are_refused():
+    problem = CLFProblem(linear_model(np.eye(2), np.ones((2, 1))), QuadraticCLF(np.eye(2)),
+                         u_bound=1.0, on_empty="steepest")
+    # at the emptiness edge both constraints are active: u = -1, not NaN
+    u, empty = problem.project_rows(np.array([[1.0]]), np.array([-1.0 - 1e-13]),
+                                    np.array([[0.0]]))
+    np.testing.assert_allclose(u, [[-1.0]])
+    assert not empty[0]
+    with pytest.raises(ControllerError, match="finite"):
+        problem.project_rows(np.array([[np.nan]]), np.array([0.0]), np.array([[0.0]]))
+    with pytest.raises(ControllerError, match="shape"):
+        problem.project_rows(np.ones((2, 1)), np.zeros(3), np.zeros((2, 1)))
+    with pytest.raises(ControllerError, match="finite"):
+        problem.gpmn(np.array([np.inf, 0.0]), np.zeros(1))
+    with pytest.raises(ControllerError, match="states"):
+        CLFProblem(linear_model(np.eye(2), np.ones((2, 1))), QuadraticCLF(np.eye(3)))
 
 
 def test_bad_input_sets():

@@ -7,6 +7,7 @@ import time
 import numpy as np
 import pytest
 
+from controllers.base import ControllerError
 from controllers.enmpc import (
     ENMPC,
     Budget,
@@ -75,6 +76,14 @@ def test_budget_is_hard():
         res = opt.minimise(cost, np.zeros(3), ctrl.bounds, Budget(evaluations=300))
         assert res.evaluations <= 300
         assert np.all(np.abs(res.theta) <= 300.0)
+
+
+def test_evaluation_budget_below_the_first_batch_is_refused():
+    ctrl = pendulum_enmpc(0.8, order=1)
+    for opt in (GeneticOptimiser(), CMAESOptimiser()):
+        with pytest.raises(ControllerError, match="first batch"):
+            opt.minimise(lambda th: ctrl.horizon_cost(X0, th), np.zeros(3), ctrl.bounds,
+                         Budget(evaluations=40))
 
 
 def test_time_budget_is_kept_by_prediction():

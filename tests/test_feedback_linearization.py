@@ -68,14 +68,17 @@ def test_helicopter_chains_invert_and_linearise():
 
 
 def test_time_delay_estimate_is_exact_one_sample_late_on_the_nominal_plant():
+    """Also while the torques saturate: the estimate uses the applied acceleration."""
     plant = plants.make("helicopter-nominal")
-    fl = _helicopter_fl(plant, estimate_dt=plant.dt)
+    fast = np.poly(np.full(4, -10.0))[1:][::-1]
+    fl = _helicopter_fl(plant, estimate_dt=plant.dt, gains=fast, torque_limit=plant.u_max)
     p = plant.params
 
     def dist(t):
         return [0.0, 0.0, p.pitch_inertia * np.sin(t), -p.roll_inertia * np.cos(t)]
 
-    traj = rollout(plant, fl, None, 2.0, np.zeros(8), disturbance=dist)
+    traj = rollout(plant, fl, None, 2.0, [0.3, 0, -0.3, 0, 0, 0, 0, 0], disturbance=dist)
+    assert np.any(np.abs(traj.u_applied) >= plant.u_max - 1e-9)  # it did saturate
     true = traj.disturbance[:-1, 2:] / [p.pitch_inertia, p.roll_inertia]
     est = np.stack([traj.stats["d_hat_pitch"], traj.stats["d_hat_roll"]], axis=1)[1:]
     np.testing.assert_allclose(est, true, atol=1e-9)
