@@ -398,9 +398,8 @@ class CMAESOptimiser:
     so a purely local search can stall there) and the rest ``N(theta0, sigma0^2 I)``.
     The CMA-ES then restarts from the best scout with step ``sigma0`` and runs standard
     generations. Candidates are clipped to the bounds before evaluation (the update uses
-    the clipped points). Coordinates with equal bounds are held there and left out of
-    the search (they would bias the step-size control). Stops on the budget, after
-    ``generations`` batches or when the step size falls below ``tol``.
+    the clipped points). Stops on the budget, after ``generations`` batches or when the
+    step size falls below ``tol``.
 
     Parameters
     ----------
@@ -434,14 +433,10 @@ class CMAESOptimiser:
         bounds: tuple[np.ndarray, np.ndarray], budget: Budget | None = None,
     ) -> OptimiseResult:
         """See :class:`Optimiser`."""
-        lo, hi = (np.asarray(b, float) for b in bounds)
-        free = hi > lo
-        if not np.all(free):
-            return self._minimise_free(cost_batch, np.asarray(theta0, float), lo, hi, free,
-                                       budget)
         start = time.perf_counter()
         budget = budget or Budget(evaluations=10**9)
         rng = np.random.default_rng(self.seed)
+        lo, hi = (np.asarray(b, float) for b in bounds)
         n, lam = theta0.size, self.population
         mean = np.clip(np.asarray(theta0, float), lo, hi)
         n_far = int(self.explore * self.scouts)
@@ -498,22 +493,6 @@ class CMAESOptimiser:
             sigma *= math.exp((cs / damps) * (np.linalg.norm(ps) / chin - 1))
             batch_ms = _ms(gen_start)
         return OptimiseResult(best_theta, best_cost, evals, _ms(start))
-
-    def _minimise_free(self, cost_batch: CostBatch, theta0: np.ndarray, lo: np.ndarray,
-                       hi: np.ndarray, free: np.ndarray, budget: Budget | None
-                       ) -> OptimiseResult:
-        """Search only the coordinates with ``lo < hi``; the others stay at their bound."""
-        def embed(t: np.ndarray) -> np.ndarray:
-            out = np.repeat(lo[None], t.shape[0], axis=0)
-            out[:, free] = t
-            return out
-
-        if not np.any(free):
-            cost = float(_safe(cost_batch(lo[None]))[0])
-            return OptimiseResult(lo.copy(), cost, 1, 0.0)
-        res = self.minimise(lambda t: cost_batch(embed(t)), theta0[free],
-                            (lo[free], hi[free]), budget)
-        return res._replace(theta=embed(res.theta[None])[0])
 
 
 def _check_first_batch(budget: Budget, size: int) -> None:

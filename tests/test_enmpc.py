@@ -78,19 +78,6 @@ def test_budget_is_hard():
         assert np.all(np.abs(res.theta) <= 300.0)
 
 
-def test_cmaes_holds_fixed_coordinates_and_searches_the_others():
-    calls = []
-
-    def cost(th):
-        calls.append(th.copy())
-        return np.sum((th - [1.0, 2.0, 3.0]) ** 2, axis=1)
-
-    lo, hi = np.array([-5.0, 0.0, -5.0]), np.array([5.0, 0.0, 5.0])
-    res = CMAESOptimiser(generations=60).minimise(cost, np.zeros(3), (lo, hi))
-    assert np.all(np.concatenate(calls)[:, 1] == 0.0)
-    np.testing.assert_allclose(res.theta, [1.0, 0.0, 3.0], atol=1e-2)
-
-
 def test_evaluation_budget_below_the_first_batch_is_refused():
     ctrl = pendulum_enmpc(0.8, order=1)
     for opt in (GeneticOptimiser(), CMAESOptimiser()):
