@@ -54,16 +54,13 @@ from controllers.enmpc import (
     PENDULUM_BUDGET_MS,
     PENDULUM_TABLE1,
     PENDULUM_X0,
-    Budget,
-    CMAESOptimiser,
-    GeneticOptimiser,
-    Optimiser,
     QuadraticStageCost,
     closed_loop_cost,
     pendulum_enmpc,
     pendulum_setting,
 )
 from controllers.guides import BernsteinGuide
+from controllers.population import Budget, CMAESOptimiser, GeneticOptimiser, Optimiser
 from experiments.omni_enmpc import BUDGET_MS, OMNI_TABLE4, omni_enmpc
 from plants.cartpole import CartPoleParams
 from plants.nominal import ControlAffineModel

@@ -12,15 +12,8 @@ with Euler predictions ``x(i+1) = x(i) + T_o (f + g u)`` (left Riemann sum, no t
 cost), warm started from the previous ``theta`` and bounded by ``|theta_i| <= bound``.
 
 The horizon cost is evaluated for a whole batch of candidates at once (the rollout is
-vectorised over candidates), which is what makes population optimisers cheap:
-
-- :class:`GeneticOptimiser`: the document's MATLAB-style GA (population ``PS``,
-  generations ``G``, two elites, crossover fraction 0.8, stochastic-uniform selection on
-  rank scaling, scattered crossover, shrinking Gaussian mutation), seeded.
-- :class:`CMAESOptimiser`: our faster choice, a (mu/mu_w, lambda)-CMA-ES in numpy. It
-  needs no gradient (the horizon cost is flat in directions where the projection onto
-  ``K_V`` is active, which stalls gradient methods), adapts its step to the warm start
-  and spends its evaluations in a few large batches.
+vectorised over candidates), which is what makes the population optimisers of
+:mod:`controllers.population` (the document's GA and our CMA-ES, under hard budgets) cheap.
 
 Baselines: :class:`PMNController` (``xi = 0``) and :class:`PrimbsRHC`, the CLF
 receding-horizon controller of Primbs et al. (1999) with a piecewise-constant input
@@ -33,19 +26,23 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from collections.abc import Callable
-from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from controllers.base import Controller, ControllerError, as_matrix, as_vector
 from controllers.clf import CLFProblem, QuadraticCLF, project_rows
 from controllers.guides import BernsteinGuide
+from controllers.population import (
+    Budget,
+    CMAESOptimiser,
+    GeneticOptimiser,
+    Optimiser,
+    finite_or_inf,
+)
 from plants.cartpole import CartPoleParams, pendulum_model
 from plants.nominal import ControlAffineModel
 
-CostBatch = Callable[[np.ndarray], np.ndarray]
 BatchDynamics = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 PENDULUM_P = np.array([[151.57, 42.36], [42.36, 12.96]])
@@ -261,250 +258,6 @@ def _bernstein_basis(guide: BernsteinGuide) -> Callable[[np.ndarray], np.ndarray
     return basis
 
 
-# ------------------------------------------------------------------------- optimisers
-@dataclasses.dataclass(frozen=True)
-class Budget:
-    """Limits of one optimisation: cost evaluations and wall time (ms).
-
-    The evaluation limit is hard (an optimiser refuses a budget smaller than its first
-    batch). The time limit is kept by prediction: a batch is started only if the elapsed
-    time plus the duration of the previous batch (:meth:`allows`) stays within ``ms``, so a
-    run overruns only when a batch takes longer than the one before it.
-    """
-
-    evaluations: int = 2500
-    ms: float = math.inf
-
-    def allows(self, evaluations: int, elapsed_ms: float, batch_ms: float) -> bool:
-        """Whether a batch that brings the count to ``evaluations`` and is expected to
-        take ``batch_ms`` fits after ``elapsed_ms``."""
-        return evaluations <= self.evaluations and elapsed_ms + batch_ms <= self.ms
-
-
-class OptimiseResult(NamedTuple):
-    """Best parameters, their cost, the evaluations spent and the wall time (ms)."""
-
-    theta: np.ndarray
-    cost: float
-    evaluations: int
-    ms: float
-
-
-class Optimiser(Protocol):
-    """Bound-constrained minimiser of a batched cost ``(B, p) -> (B,)``."""
-
-    def minimise(
-        self, cost_batch: CostBatch, theta0: np.ndarray,
-        bounds: tuple[np.ndarray, np.ndarray], budget: Budget | None = None,
-    ) -> OptimiseResult:
-        """Minimise within ``bounds = (lo, hi)`` from ``theta0`` within ``budget``."""
-        ...
-
-
-def _safe(cost: np.ndarray) -> np.ndarray:
-    cost = np.asarray(cost, float)
-    return np.where(np.isfinite(cost), cost, np.inf)
-
-
-class GeneticOptimiser:
-    """The document's GA (MATLAB ``ga`` defaults), batched over the population.
-
-    Generation 1 is the initial population: ``theta0`` (warm start) and ``PS - 1``
-    individuals uniform over the bounds (MATLAB's uniform creation within finite bounds;
-    a small range around ``theta0`` stalls in the flat region around ``theta = 0`` where
-    the projection is active). Each later generation keeps ``elite`` individuals and
-    breeds the rest: ``round(0.8 (PS - elite))`` by scattered crossover, the others by
-    Gaussian mutation of standard deviation ``mutation_scale`` times the bounds' width,
-    shrinking linearly to zero over the run; parents by stochastic-uniform selection on
-    rank-scaled fitness (``1/sqrt(rank)``). ``PS + (G - 1)(PS - elite)`` evaluations
-    (2402 for 50 x 50).
-
-    Parameters
-    ----------
-    population, generations : int
-        ``PS`` and ``G``.
-    seed : int
-        Seed of the generator (re-created per call, so equal problems give equal results).
-    elite : int
-        Elite count.
-    crossover_fraction : float
-        Share of the non-elite children made by crossover.
-    mutation_scale : float
-        Initial mutation standard deviation as a share of the bounds' width.
-    """
-
-    def __init__(
-        self, population: int = 50, generations: int = 50, seed: int = 0, elite: int = 2,
-        crossover_fraction: float = 0.8, mutation_scale: float = 0.05,
-    ) -> None:
-        if population < elite + 2 or generations < 1:
-            raise ControllerError("GA needs population >= elite + 2 and generations >= 1")
-        self.population, self.generations, self.seed = population, generations, seed
-        self.elite, self.crossover_fraction = elite, crossover_fraction
-        self.mutation_scale = mutation_scale
-
-    def minimise(
-        self, cost_batch: CostBatch, theta0: np.ndarray,
-        bounds: tuple[np.ndarray, np.ndarray], budget: Budget | None = None,
-    ) -> OptimiseResult:
-        """See :class:`Optimiser`."""
-        start = time.perf_counter()
-        budget = budget or Budget(evaluations=10**9)
-        rng = np.random.default_rng(self.seed)
-        lo, hi = (np.asarray(b, float) for b in bounds)
-        ps, p = self.population, theta0.size
-        pop = rng.uniform(lo, hi, (ps, p))
-        pop[0] = np.clip(theta0, lo, hi)
-        _check_first_batch(budget, ps)
-        cost = _safe(cost_batch(pop))
-        evals, batch_ms = ps, _ms(start)
-        n_kids = ps - self.elite
-        n_cross = round(self.crossover_fraction * n_kids)
-        n_mut = n_kids - n_cross
-        weights = 1.0 / np.sqrt(np.arange(1, ps + 1))
-        wheel = np.cumsum(weights / weights.sum())
-        for gen in range(1, self.generations):
-            gen_start = time.perf_counter()
-            if not budget.allows(evals + n_kids, _ms(start), batch_ms):
-                break
-            order = np.argsort(cost, kind="stable")
-            pop, cost = pop[order], cost[order]
-            n_par = 2 * n_cross + n_mut
-            pointers = (rng.uniform() + np.arange(n_par)) / n_par
-            parents = pop[np.minimum(np.searchsorted(wheel, pointers), ps - 1)]
-            parents = parents[rng.permutation(n_par)]
-            mask = rng.uniform(size=(n_cross, p)) < 0.5
-            cross = np.where(mask, parents[:n_cross], parents[n_cross:2 * n_cross])
-            scale = self.mutation_scale * (hi - lo) * (1.0 - gen / self.generations)
-            mut = parents[2 * n_cross:] + scale * rng.standard_normal((n_mut, p))
-            kids = np.clip(np.vstack([cross, mut]), lo, hi)
-            kid_cost = _safe(cost_batch(kids))
-            evals += n_kids
-            pop = np.vstack([pop[: self.elite], kids])
-            cost = np.concatenate([cost[: self.elite], kid_cost])
-            batch_ms = _ms(gen_start)
-        best = int(np.argmin(cost))
-        return OptimiseResult(pop[best].copy(), float(cost[best]), evals, _ms(start))
-
-
-class CMAESOptimiser:
-    """Scouted (mu/mu_w, lambda)-CMA-ES (Hansen 2016), few large batches.
-
-    The horizon cost of a batch costs about as much for one candidate as for a hundred
-    (the rollout's time is per-step overhead), so the search spends its evaluations in a
-    few large batches. Batch 0 scouts: ``theta0`` itself (the result is never worse
-    than the warm start), ``explore`` of the batch uniform over the bounds (the criterion
-    is flat wherever the projection onto ``K_V`` is active, e.g. around ``theta = 0``,
-    so a purely local search can stall there) and the rest ``N(theta0, sigma0^2 I)``.
-    The CMA-ES then restarts from the best scout with step ``sigma0`` and runs standard
-    generations. Candidates are clipped to the bounds before evaluation (the update uses
-    the clipped points). Stops on the budget, after ``generations`` batches or when the
-    step size falls below ``tol``.
-
-    Parameters
-    ----------
-    population : int
-        ``lambda`` (candidates per CMA-ES batch).
-    generations : int
-        Maximum number of CMA-ES batches after scouting.
-    scouts : int
-        Size of the scouting batch.
-    sigma0 : float
-        Initial step size (absolute, in units of ``theta``).
-    explore : float
-        Share of the scouting batch drawn uniformly over the bounds.
-    seed : int
-        Seed (re-created per call, so equal problems give equal results).
-    tol : float
-        Step-size tolerance.
-    """
-
-    def __init__(
-        self, population: int = 48, generations: int = 10, scouts: int = 128,
-        sigma0: float = 10.0, explore: float = 0.5, seed: int = 0, tol: float = 1e-3,
-    ) -> None:
-        if min(population, scouts) < 4 or generations < 0 or not 0 <= explore < 1:
-            raise ControllerError("need population, scouts >= 4, generations >= 0, explore < 1")
-        self.population, self.generations, self.scouts = population, generations, scouts
-        self.sigma0, self.explore, self.seed, self.tol = sigma0, explore, seed, tol
-
-    def minimise(
-        self, cost_batch: CostBatch, theta0: np.ndarray,
-        bounds: tuple[np.ndarray, np.ndarray], budget: Budget | None = None,
-    ) -> OptimiseResult:
-        """See :class:`Optimiser`."""
-        start = time.perf_counter()
-        budget = budget or Budget(evaluations=10**9)
-        rng = np.random.default_rng(self.seed)
-        lo, hi = (np.asarray(b, float) for b in bounds)
-        n, lam = theta0.size, self.population
-        mean = np.clip(np.asarray(theta0, float), lo, hi)
-        n_far = int(self.explore * self.scouts)
-        scouts = np.vstack([
-            mean, rng.uniform(lo, hi, (n_far, n)),
-            mean + self.sigma0 * rng.standard_normal((self.scouts - 1 - n_far, n)),
-        ])
-        scouts = np.clip(scouts, lo, hi)
-        _check_first_batch(budget, self.scouts)
-        cost = _safe(cost_batch(scouts))
-        evals, batch_ms = self.scouts, _ms(start)  # batch time hardly depends on its size
-        best = int(np.argmin(cost))
-        best_theta, best_cost = scouts[best].copy(), float(cost[best])
-        mean = best_theta.copy()
-        mu = lam // 2
-        w = math.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
-        w /= w.sum()
-        mueff = 1.0 / np.sum(w**2)
-        cc = (4 + mueff / n) / (n + 4 + 2 * mueff / n)
-        cs = (mueff + 2) / (n + mueff + 5)
-        c1 = 2 / ((n + 1.3) ** 2 + mueff)
-        cmu = min(1 - c1, 2 * (mueff - 2 + 1 / mueff) / ((n + 2) ** 2 + mueff))
-        damps = 1 + 2 * max(0.0, math.sqrt((mueff - 1) / (n + 1)) - 1) + cs
-        chin = math.sqrt(n) * (1 - 1 / (4 * n) + 1 / (21 * n * n))
-        sigma, cov = self.sigma0, np.eye(n)
-        pc, ps = np.zeros(n), np.zeros(n)
-        for gen in range(self.generations):
-            gen_start = time.perf_counter()
-            if sigma < self.tol or not budget.allows(evals + lam, _ms(start), batch_ms):
-                break
-            eigval, basis = np.linalg.eigh(cov)
-            sqrt_d = np.sqrt(np.maximum(eigval, 1e-20))
-            cand = mean + sigma * (rng.standard_normal((lam, n)) * sqrt_d) @ basis.T
-            cand = np.clip(cand, lo, hi)
-            cost = _safe(cost_batch(cand))
-            evals += lam
-            order = np.argsort(cost, kind="stable")
-            if cost[order[0]] < best_cost:
-                best_cost, best_theta = float(cost[order[0]]), cand[order[0]].copy()
-            steps = (cand[order[:mu]] - mean) / sigma
-            y_w = w @ steps
-            mean = mean + sigma * y_w
-            inv_sqrt = (basis / sqrt_d) @ basis.T
-            ps = (1 - cs) * ps + math.sqrt(cs * (2 - cs) * mueff) * inv_sqrt @ y_w
-            hsig = np.linalg.norm(ps) / math.sqrt(1 - (1 - cs) ** (2 * gen + 2)) < (
-                1.4 + 2 / (n + 1)
-            ) * chin
-            pc = (1 - cc) * pc + hsig * math.sqrt(cc * (2 - cc) * mueff) * y_w
-            cov = (
-                (1 - c1 - cmu) * cov
-                + c1 * (np.outer(pc, pc) + (1 - hsig) * cc * (2 - cc) * cov)
-                + cmu * (steps.T * w) @ steps
-            )
-            sigma *= math.exp((cs / damps) * (np.linalg.norm(ps) / chin - 1))
-            batch_ms = _ms(gen_start)
-        return OptimiseResult(best_theta, best_cost, evals, _ms(start))
-
-
-def _check_first_batch(budget: Budget, size: int) -> None:
-    if budget.evaluations < size:
-        raise ControllerError(f"the evaluation budget {budget.evaluations} is smaller than "
-                              f"the optimiser's first batch of {size}")
-
-
-def _ms(start: float) -> float:
-    return 1e3 * (time.perf_counter() - start)
-
-
 # ------------------------------------------------------------------------ controllers
 class IntervalPolicy(Controller):
     """A law re-planned every ``interval`` and applied as state feedback in between.
@@ -648,7 +401,7 @@ class ENMPC(IntervalPolicy):
                 x = x + self.T_o * (f + np.einsum("bnm,bm->bn", g, u))
             d = thetas - self.theta
             cost += np.einsum("bi,ij,bj->b", d, self.Z, d)
-        return _safe(cost)
+        return finite_or_inf(cost)
 
     def update(self, t: float, x: np.ndarray) -> None:
         """Optimise ``theta`` from state ``x`` (warm start: the current ``theta``)."""
@@ -731,7 +484,7 @@ class PrimbsRHC(IntervalPolicy):
                 u0 = u if i == 0 else u0
                 cost += self.interval * self.stage_cost(x, u)
                 x = x + self.interval * (f + np.einsum("bnm,bm->bn", g, u))
-        return (_safe(cost), u0) if first else _safe(cost)
+        return (finite_or_inf(cost), u0) if first else finite_or_inf(cost)
 
     def update(self, t: float, x: np.ndarray) -> None:
         """Optimise the sequence from ``x`` and hold its first projected piece."""

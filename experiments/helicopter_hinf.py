@@ -60,16 +60,15 @@ from tqdm.auto import tqdm  # noqa: E402
 
 import plants  # noqa: E402
 from controllers.clf import HInfCLFProblem, QuadraticCLF  # noqa: E402
-from controllers.enmpc import (  # noqa: E402
-    ENMPC,
+from controllers.enmpc import ENMPC, trajectory_cost  # noqa: E402
+from controllers.feedback_linearization import HelicopterChains, HelicopterFL  # noqa: E402
+from controllers.guides import BernsteinGuide  # noqa: E402
+from controllers.population import (  # noqa: E402
     Budget,
     CMAESOptimiser,
     GeneticOptimiser,
     Optimiser,
-    trajectory_cost,
 )
-from controllers.feedback_linearization import HelicopterChains, HelicopterFL  # noqa: E402
-from controllers.guides import BernsteinGuide  # noqa: E402
 from plants.rollout import rollout  # noqa: E402
 from plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
 from plants.video import write_video  # noqa: E402

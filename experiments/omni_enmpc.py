@@ -97,12 +97,11 @@ import numpy as np  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
 from controllers.clf import CLFProblem, QuadraticCLF  # noqa: E402
-from controllers.enmpc import (  # noqa: E402
+from controllers.enmpc import (
+    # noqa: E402,
     ENMPC,
     BatchDynamics,
-    Budget,
     ClosedLoopResult,
-    CMAESOptimiser,
     IntervalPolicy,
     QuadraticStageCost,
     closed_loop_cost,
@@ -110,6 +109,7 @@ from controllers.enmpc import (  # noqa: E402
 )
 from controllers.feedback_linearization import OmniFL  # noqa: E402
 from controllers.guides import BernsteinGuide  # noqa: E402
+from controllers.population import Budget, CMAESOptimiser
 from plants.nominal import ControlAffineModel  # noqa: E402
 from plants.omni import WHEELS, OmniRobot, printed_model  # noqa: E402
 from plants.rollout import rollout  # noqa: E402

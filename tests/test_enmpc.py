@@ -10,9 +10,6 @@ import pytest
 from controllers.base import ControllerError
 from controllers.enmpc import (
     ENMPC,
-    Budget,
-    CMAESOptimiser,
-    GeneticOptimiser,
     PMNController,
     PrimbsRHC,
     closed_loop_cost,
@@ -20,6 +17,7 @@ from controllers.enmpc import (
     pendulum_enmpc,
     pendulum_setting,
 )
+from controllers.population import Budget, CMAESOptimiser, GeneticOptimiser
 
 X0 = np.array([-1.0, 2.0])
 
