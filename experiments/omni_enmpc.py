@@ -446,8 +446,7 @@ def _physics(plant: OmniRobot, cases: tuple, u_bound: float, seed: int, budget_m
         diagnostics.append({name: diag for name, (_, diag) in sim.items()})
         times.append(_opt_ms(sim["enmpc"][0]))
     ms = _ms_summary(times)
-    return diagnostics, {"physics_optimiser_ms_median": ms["median"],
-                         "physics_optimiser_ms_p99": ms["p99"]}, all_trajs
+    return diagnostics, {"physics_median": ms["median"], "physics_p99": ms["p99"]}, all_trajs
 
 
 def _count_below(rows: list[dict[str, Any]], mode: str, other: str, name: str) -> int:
@@ -471,8 +470,11 @@ def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
              "physics_mode": ({name: d["cost"] for name, d in diagnostics[i].items()}
                               if i < len(diagnostics) else None)}
             for i, ((x0, doc_fl, doc_enmpc), cost) in enumerate(zip(cases, costs, strict=True))]
+    timing = {f"optimiser_ms_{stat}": {"cma_es": paper_metrics.pop(f"optimiser_ms_{stat}"),
+                                       "cma_es_physics": physics_ms[f"physics_{stat}"]}
+              for stat in ("median", "p99")}
     metrics = {
-        "table4": rows, **paper_metrics, **physics_ms,
+        "table4": rows, **paper_metrics, **timing,
         "physics": {str(list(x0)): d for (x0, _, _), d in zip(cases, diagnostics,
                                                                strict=False)},
         "count_enmpc_below_document_enmpc": _count_below(rows, "paper_mode", "document",

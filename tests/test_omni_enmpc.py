@@ -54,7 +54,7 @@ def test_omni_enmpc_quick_physics(quick):
         assert d["final_norm"] < 0.5 * d["initial_norm"]
     assert diagnostics["fl"]["infeasible_samples"] == 0
     assert diagnostics["enmpc"]["infeasible_samples"] > 0  # far out: steepest decrease
-    assert np.isfinite(m["physics_optimiser_ms_median"])
+    assert np.isfinite(m["optimiser_ms_median"]["cma_es_physics"])
     assert "physics_probe_ball20" not in m
     for name in ("responses.png", "paths.png", "physics_enmpc.npz"):
         assert (out / name).stat().st_size > 0
