@@ -13,7 +13,8 @@ cost), warm started from the previous ``theta`` and bounded by ``|theta_i| <= bo
 
 The horizon cost is evaluated for a whole batch of candidates at once (the rollout is
 vectorised over candidates), which is what makes the population optimisers of
-:mod:`controllers.population` (the document's GA and our CMA-ES, under hard budgets) cheap.
+:mod:`controllers.population` (the document's GA and our CMA-ES, under evaluation and
+time budgets) cheap.
 
 Baselines: :class:`PMNController` (``xi = 0``) and :class:`PrimbsRHC`, the CLF
 receding-horizon controller of Primbs et al. (1999) with a piecewise-constant input

@@ -1,4 +1,4 @@
-"""Population optimisers with hard budgets, batched over candidates (SPEC §2).
+"""Population optimisers under evaluation and time budgets, batched over candidates (SPEC §2).
 
 Both minimise a batched cost ``(B, p) -> (B,)`` within box bounds and a :class:`Budget`,
 spending their evaluations in a few large batches (a batch of horizon rollouts costs about
