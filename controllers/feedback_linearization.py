@@ -210,7 +210,8 @@ class HelicopterFL(Controller):
     gains : array_like
         ``K`` of the default linear law.
     inner : Controller, optional
-        Virtual-input law ``v = inner.compute(t, y, r)``.
+        Virtual-input law ``v = inner.compute(t, y, r)`` (it receives the reference; an
+        :class:`controllers.enmpc.ENMPC` on the chain model regulates to the origin).
     estimate_dt : float, optional
         Sample time of the disturbance estimate (``None``: no estimate).
     torque_limit : array_like, optional
