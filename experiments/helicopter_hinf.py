@@ -27,7 +27,13 @@ our copy), and they differ in the virtual input ``v`` of the two 4th-order chain
   the two constant terms are held at 0 so that ``xi(0) = 0`` as Proposition III requires:
   free, they bias the hover and cost 0.8 % of the index), warm-started at the FL law and
   re-optimised every ``T_I = 1 s`` over ``T = 2 s`` by CMA-ES (GA 50 x 50 as the
-  document's baseline in the full run).
+  document's baseline in the full run);
+- the same with the H-inf CLF of our FL design (``hinf_enmpc_fl_clf``): the document
+  builds ``P4`` "by the feedback linearization method" for its (unknown) FL gains; for our
+  gains the same recipe gives the Lyapunov matrix of the FL chain,
+  ``(A - BK)' P + P (A - BK) = -CLF_Q I`` (:func:`fl_clf_block`). The FL law then meets the
+  decrease condition, so the GPMN law starts from it unchanged; with the printed ``P4``
+  the FL law violates it in part of the transient and the projection changes it.
 
 Deviations from the printed settings, with the reasons measured:
 
@@ -56,6 +62,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from scipy.linalg import solve_continuous_lyapunov  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
 import plants  # noqa: E402
@@ -83,6 +90,7 @@ T_FINAL = 24.0
 HORIZON, T_O, T_I, Z_WEIGHT = 2.0, 0.02, 1.0, 1e-4
 SIGMA, GAMMA, OUTPUT_GAIN, THETA_BOUND = 0.005, 10.0, 0.1, 1500.0
 FL_POLE, FL_POLES = 6.0, (2.0, 4.0, 6.0, 8.0)
+CLF_Q = 10.0
 CMA = {"sigma0": 20.0, "explore": 0.0, "generations": 1000}
 BUDGET_MS = 300.0
 DOCUMENT = {"hinf_enmpc": 3280.0, "fl": 5741.0}
@@ -106,6 +114,14 @@ class ChainIndex:
     def __call__(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
         s = self.chains.state(z)
         return index(s, self.chains.attitude_acceleration(s, v, check=False))
+
+
+def fl_clf_block(pole: float = FL_POLE, q: float = CLF_Q) -> np.ndarray:
+    """``P`` of one chain with ``(A - BK)' P + P (A - BK) = -q I`` for the FL gains ``K``."""
+    a = np.diag(np.ones(3), 1)
+    b = np.array([[0.0], [0.0], [0.0], [1.0]])
+    closed = a - b @ chain_gains(pole)[None]
+    return solve_continuous_lyapunov(closed.T, -q * np.eye(4))
 
 
 def chain_gains(pole: float) -> np.ndarray:
@@ -153,11 +169,12 @@ def fl_controller(plant: Any, pole: float = FL_POLE) -> HelicopterFL:
 
 
 def hinf_enmpc(plant: Any, optimiser: Optimiser | None = None,
-               budget: Budget | None = None) -> HelicopterFL:
-    """The H-inf GPMN-ENMPC of the module docstring inside the FL outer loop."""
+               budget: Budget | None = None, clf_block: np.ndarray = P4) -> HelicopterFL:
+    """The H-inf GPMN-ENMPC of the module docstring inside the FL outer loop, with the
+    CLF ``blkdiag(clf_block, clf_block)`` (default: the printed ``P4``)."""
     chains = _chains(plant)
     problem = HInfCLFProblem(
-        chains.model(), QuadraticCLF(np.kron(np.eye(2), P4), SIGMA), GAMMA,
+        chains.model(), QuadraticCLF(np.kron(np.eye(2), clf_block), SIGMA), GAMMA,
         chains.disturbance_matrix, h=lambda z: OUTPUT_GAIN * z[:, [0, 4]],
         on_empty="steepest",
     )
@@ -230,19 +247,21 @@ def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
     modes = {"paper_mode": "helicopter-nominal", "physics_mode": "helicopter"}
     results: dict[str, dict[str, dict]] = {}
     ms: dict[str, list[float]] = {}
-    jobs = [("fl", None), ("hinf_enmpc", "cma_es")]
+    jobs = [("fl", None, P4), ("hinf_enmpc", "cma_es", P4),
+            ("hinf_enmpc_fl_clf", "cma_es", fl_clf_block())]
     if not quick:
-        jobs += [("hinf_enmpc_ga", "ga_50x50")]
+        jobs += [("hinf_enmpc_ga", "ga_50x50", P4)]
     for mode, name in modes.items():
         plant = plants.make(name)
         results[mode], trajs = {}, {}
-        for label, optimiser in tqdm(jobs, desc=f"helicopter-hinf {mode}", unit="run"):
+        for label, optimiser, block in tqdm(jobs, desc=f"helicopter-hinf {mode}", unit="run"):
             if optimiser is None:
                 controller = fl_controller(plant)
             elif optimiser == "ga_50x50":
-                controller = hinf_enmpc(plant, GeneticOptimiser(seed=seed))
+                controller = hinf_enmpc(plant, GeneticOptimiser(seed=seed), clf_block=block)
             else:
-                controller = hinf_enmpc(plant, CMAESOptimiser(seed=seed, **CMA))
+                controller = hinf_enmpc(plant, CMAESOptimiser(seed=seed, **CMA),
+                                        clf_block=block)
             res, trajs[label] = evaluate(plant, controller, duration)
             if optimiser is not None:
                 ms.setdefault(optimiser, []).extend(res["opt_ms"])
@@ -251,7 +270,8 @@ def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
             for pole in FL_POLES:
                 results[mode][f"fl_poles_-{pole:g}"] = _summary(
                     evaluate(plant, fl_controller(plant, pole), duration)[0])
-        _plot({k: trajs[k] for k in ("fl", "hinf_enmpc")}, _inertia(plant),
+        _plot({k: trajs[k] for k in ("fl", "hinf_enmpc", "hinf_enmpc_fl_clf")},
+              _inertia(plant),
               out / f"response_{mode}.png",
               f"helicopter, {mode.replace('_', ' ')}: FL (poles -{FL_POLE:g}) vs H-inf "
               "GPMN-ENMPC")
@@ -266,14 +286,17 @@ def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
     metrics = {
         "table": rows,
         "details": results,
-        "index_below_fl": {mode: results[mode]["hinf_enmpc"]["index"]
-                           < results[mode]["fl"]["index"] for mode in modes},
+        "index_below_fl": {mode: {label: results[mode][label]["index"]
+                                  < results[mode]["fl"]["index"]
+                                  for label in results[mode] if label.startswith("hinf")}
+                           for mode in modes},
         "optimiser_ms_median": {k: float(np.median(v)) for k, v in ms.items() if v},
         "optimiser_ms_p99": {k: float(np.percentile(v, 99)) for k, v in ms.items() if v},
     }
     settings = {"duration": duration, "T": HORIZON, "T_o": T_O, "T_I": T_I, "Z": Z_WEIGHT,
                 "sigma": SIGMA, "gamma": GAMMA, "output_gain": OUTPUT_GAIN,
                 "theta_bound": THETA_BOUND, "fl_pole": FL_POLE, "cma_es": CMA,
+                "clf_printed_P4": P4.tolist(), "clf_fl_design_q": CLF_Q,
                 "cma_budget_ms": BUDGET_MS, "known_acceleration": KNOWN_ACCELERATION,
                 "attitude_disturbance": f"{ATTITUDE_AMPLITUDE} sin({ATTITUDE_FREQUENCY} t)",
                 "seed": seed}

@@ -37,3 +37,21 @@ def test_helicopter_hinf_quick(tmp_path):
             assert d["saturated_samples"] == 0
         assert m["details"][mode]["hinf_enmpc"]["empty_admissible_set_events"] == 0
     assert m["optimiser_ms_median"]["cma_es"] < 1.5 * helicopter_hinf.BUDGET_MS
+
+
+def test_fl_designed_clf_keeps_the_fl_law_and_the_printed_p4_does_not():
+    """With P from the FL chain's Lyapunov equation the FL law meets the H-inf decrease
+    condition near the trim, so the GPMN law returns it unchanged; the printed P4 does not."""
+    plant = plants.make("helicopter-nominal")
+    gains = helicopter_hinf.chain_gains(helicopter_hinf.FL_POLE)
+    rng = np.random.default_rng(1)
+    z = rng.normal(size=(200, 8)) * [0.05, 0.2, 1.0, 3.0, 0.05, 0.2, 1.0, 3.0]
+    v = -np.stack([z[:, :4] @ gains, z[:, 4:] @ gains], axis=1)
+    changed = {}
+    for name, block in (("fl_clf", helicopter_hinf.fl_clf_block()),
+                        ("printed", helicopter_hinf.P4)):
+        problem = helicopter_hinf.hinf_enmpc(plant, clf_block=block).inner.problem
+        u = np.stack([problem.gpmn(zi, vi) for zi, vi in zip(z, v, strict=True)])
+        changed[name] = int(np.sum(np.abs(u - v).max(axis=1) > 1e-9 * (1 + np.abs(v).max())))
+    assert changed["fl_clf"] == 0
+    assert changed["printed"] > 0
