@@ -115,12 +115,10 @@ class GeneticOptimiser:
     ) -> OptimiseResult:
         """See :class:`Optimiser`."""
         start = time.perf_counter()
-        budget = budget or Budget(evaluations=10**9)
-        rng = np.random.default_rng(self.seed)
-        lo, hi = (np.asarray(b, float) for b in bounds)
+        budget, rng, lo, hi, theta0 = _prepare(budget, self.seed, bounds, theta0)
         ps, p = self.population, theta0.size
         pop = rng.uniform(lo, hi, (ps, p))
-        pop[0] = np.clip(theta0, lo, hi)
+        pop[0] = theta0
         _check_first_batch(budget, ps)
         cost = finite_or_inf(cost_batch(pop))
         evals, batch_ms = ps, _ms(start)
@@ -200,11 +198,8 @@ class CMAESOptimiser:
     ) -> OptimiseResult:
         """See :class:`Optimiser`."""
         start = time.perf_counter()
-        budget = budget or Budget(evaluations=10**9)
-        rng = np.random.default_rng(self.seed)
-        lo, hi = (np.asarray(b, float) for b in bounds)
-        n, lam = theta0.size, self.population
-        mean = np.clip(np.asarray(theta0, float), lo, hi)
+        budget, rng, lo, hi, mean = _prepare(budget, self.seed, bounds, theta0)
+        n, lam = mean.size, self.population
         n_far = int(self.explore * self.scouts)
         scouts = np.vstack([
             mean, rng.uniform(lo, hi, (n_far, n)),
@@ -259,6 +254,21 @@ class CMAESOptimiser:
             sigma *= math.exp((cs / damps) * (np.linalg.norm(ps) / chin - 1))
             batch_ms = _ms(gen_start)
         return OptimiseResult(best_theta, best_cost, evals, _ms(start))
+
+
+def _prepare(budget: Budget | None, seed: int, bounds: tuple[np.ndarray, np.ndarray],
+             theta0: np.ndarray
+             ) -> tuple[Budget, np.random.Generator, np.ndarray, np.ndarray, np.ndarray]:
+    """Default budget, the seeded generator, checked bounds and the clipped warm start."""
+    lo, hi = (np.asarray(b, float).reshape(-1) for b in bounds)
+    theta0 = np.asarray(theta0, float).reshape(-1)
+    if lo.shape != theta0.shape or hi.shape != theta0.shape or np.any(lo > hi):
+        raise ControllerError(f"bounds must be two arrays of {theta0.size} values with "
+                              "lo <= hi, like theta0")
+    if not np.all(np.isfinite(theta0)):
+        raise ControllerError("theta0 must be finite")
+    return (budget or Budget(evaluations=10**9), np.random.default_rng(seed), lo, hi,
+            np.clip(theta0, lo, hi))
 
 
 def _check_first_batch(budget: Budget, size: int) -> None:

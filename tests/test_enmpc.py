@@ -76,6 +76,14 @@ def test_budget_is_hard():
         assert np.all(np.abs(res.theta) <= 300.0)
 
 
+def test_optimisers_refuse_mismatched_bounds():
+    for opt in (GeneticOptimiser(), CMAESOptimiser()):
+        with pytest.raises(ControllerError, match="bounds"):
+            opt.minimise(lambda th: th.sum(axis=1), np.zeros(3), (-np.ones(2), np.ones(2)))
+        with pytest.raises(ControllerError, match="bounds"):
+            opt.minimise(lambda th: th.sum(axis=1), np.zeros(2), (np.ones(2), -np.ones(2)))
+
+
 def test_evaluation_budget_below_the_first_batch_is_refused():
     ctrl = pendulum_enmpc(0.8, order=1)
     for opt in (GeneticOptimiser(), CMAESOptimiser()):
