@@ -260,11 +260,14 @@ def _prepare(budget: Budget | None, seed: int, bounds: tuple[np.ndarray, np.ndar
              theta0: np.ndarray
              ) -> tuple[Budget, np.random.Generator, np.ndarray, np.ndarray, np.ndarray]:
     """Default budget, the seeded generator, checked bounds and the clipped warm start."""
-    lo, hi = (np.asarray(b, float).reshape(-1) for b in bounds)
     theta0 = np.asarray(theta0, float).reshape(-1)
-    if lo.shape != theta0.shape or hi.shape != theta0.shape or np.any(lo > hi):
-        raise ControllerError(f"bounds must be two arrays of {theta0.size} values with "
-                              "lo <= hi, like theta0")
+    try:
+        lo, hi = (np.broadcast_to(np.asarray(b, float), theta0.shape).copy() for b in bounds)
+    except ValueError:
+        lo = hi = None
+    if lo is None or np.any(lo > hi):
+        raise ControllerError(f"bounds must be scalars or arrays of {theta0.size} values "
+                              "with lo <= hi, like theta0")
     if not np.all(np.isfinite(theta0)):
         raise ControllerError("theta0 must be finite")
     return (budget or Budget(evaluations=10**9), np.random.default_rng(seed), lo, hi,

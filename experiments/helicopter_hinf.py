@@ -25,15 +25,18 @@ our copy), and they differ in the virtual input ``v`` of the two 4th-order chain
   ``D(s) w``) to the output ``h = 0.1 [x, y]``, and an order-1 Bernstein guide over the
   eight chain states for the two snaps (18 parameters, the document's theta_1..18, of which
   the two constant terms are held at 0 so that ``xi(0) = 0`` as Proposition III requires:
-  free, they bias the hover and cost 0.8 % of the index), warm-started at the FL law and
+  free, they bias the hover and cost about 0.8 % of the index), warm-started at the FL law and
   re-optimised every ``T_I = 1 s`` over ``T = 2 s`` by CMA-ES (GA 50 x 50 as the
   document's baseline in the full run);
 - the same with the H-inf CLF of our FL design (``hinf_enmpc_fl_clf``): the document
   builds ``P4`` "by the feedback linearization method" for its (unknown) FL gains; for our
   gains the same recipe gives the Lyapunov matrix of the FL chain,
-  ``(A - BK)' P + P (A - BK) = -CLF_Q I`` (:func:`fl_clf_block`). The FL law then meets the
-  decrease condition, so the GPMN law starts from it unchanged; with the printed ``P4``
-  the FL law violates it in part of the transient and the projection changes it.
+  ``(A - BK)' P + P (A - BK) = -CLF_Q I`` (:func:`fl_clf_block`). Near the trim the FL law
+  then meets the H-inf decrease condition (the quadratic form of the condition under the FL
+  law is negative definite: largest eigenvalue -2.46 at ``CLF_Q = 5``; it turns positive
+  above ``CLF_Q`` of about 9.8, as ``P`` grows with ``q`` and the disturbance term with
+  ``q^2``), so the GPMN law starts from it unchanged; with the printed ``P4`` the FL law
+  violates it in part of the transient and the projection changes it.
 
 Deviations from the printed settings, with the reasons measured:
 
@@ -90,7 +93,7 @@ T_FINAL = 24.0
 HORIZON, T_O, T_I, Z_WEIGHT = 2.0, 0.02, 1.0, 1e-4
 SIGMA, GAMMA, OUTPUT_GAIN, THETA_BOUND = 0.005, 10.0, 0.1, 1500.0
 FL_POLE, FL_POLES = 6.0, (2.0, 4.0, 6.0, 8.0)
-CLF_Q = 10.0
+CLF_Q = 5.0
 CMA = {"sigma0": 20.0, "explore": 0.0, "generations": 1000}
 BUDGET_MS = 300.0
 DOCUMENT = {"hinf_enmpc": 3280.0, "fl": 5741.0}

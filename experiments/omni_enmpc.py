@@ -97,8 +97,7 @@ import numpy as np  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
 from controllers.clf import CLFProblem, QuadraticCLF  # noqa: E402
-from controllers.enmpc import (
-    # noqa: E402,
+from controllers.enmpc import (  # noqa: E402
     ENMPC,
     BatchDynamics,
     ClosedLoopResult,
@@ -109,7 +108,7 @@ from controllers.enmpc import (
 )
 from controllers.feedback_linearization import OmniFL  # noqa: E402
 from controllers.guides import BernsteinGuide  # noqa: E402
-from controllers.population import Budget, CMAESOptimiser
+from controllers.population import Budget, CMAESOptimiser  # noqa: E402
 from plants.nominal import ControlAffineModel  # noqa: E402
 from plants.omni import WHEELS, OmniRobot, printed_model  # noqa: E402
 from plants.rollout import rollout  # noqa: E402

@@ -56,8 +56,7 @@ import numpy as np  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
 import plants  # noqa: E402
-from controllers.enmpc import (
-    # noqa: E402,
+from controllers.enmpc import (  # noqa: E402
     PENDULUM_TABLE1,
     PENDULUM_X0,
     IntervalPolicy,
@@ -68,7 +67,7 @@ from controllers.enmpc import (
     pendulum_setting,
     trajectory_cost,
 )
-from controllers.population import GeneticOptimiser
+from controllers.population import GeneticOptimiser  # noqa: E402
 from plants.rollout import rollout  # noqa: E402
 from plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
 from plants.video import write_video  # noqa: E402

@@ -35,21 +35,45 @@ def test_helicopter_hinf_quick(tmp_path):
             # the 3 m/s^2 gust displaces the hover by a few centimetres, no more
             assert d["max_position_error_m"] < 0.2, (mode, label)
             assert d["saturated_samples"] == 0
-        assert m["details"][mode]["hinf_enmpc"]["empty_admissible_set_events"] == 0
+        for label in ("hinf_enmpc", "hinf_enmpc_fl_clf"):
+            assert m["details"][mode][label]["empty_admissible_set_events"] == 0
+        assert set(m["index_below_fl"][mode]) == {"hinf_enmpc", "hinf_enmpc_fl_clf"}
     assert m["optimiser_ms_median"]["cma_es"] < 1.5 * helicopter_hinf.BUDGET_MS
+
+
+def _hinf_form(block: np.ndarray, chains) -> np.ndarray:
+    """Quadratic form of the H-inf decrease condition under the FL law at the trim:
+    ``Acl'P + P Acl + 2 P E E' P / gamma^2 + C'C / 2 + sigma I`` (<= 0: condition met)."""
+    a = np.kron(np.eye(2), np.diag(np.ones(3), 1))
+    b = np.zeros((8, 2))
+    b[3, 0] = b[7, 1] = 1.0
+    gains = helicopter_hinf.chain_gains(helicopter_hinf.FL_POLE)
+    closed = a - b @ np.kron(np.eye(2), gains[None])
+    p = np.kron(np.eye(2), block)
+    e = chains.disturbance_matrix(np.zeros(8))
+    c = np.zeros((2, 8))
+    c[0, 0] = c[1, 4] = helicopter_hinf.OUTPUT_GAIN
+    return (closed.T @ p + p @ closed + 2 * p @ e @ e.T @ p / helicopter_hinf.GAMMA**2
+            + 0.5 * c.T @ c + helicopter_hinf.SIGMA * np.eye(8))
 
 
 def test_fl_designed_clf_keeps_the_fl_law_and_the_printed_p4_does_not():
     """With P from the FL chain's Lyapunov equation the FL law meets the H-inf decrease
-    condition near the trim, so the GPMN law returns it unchanged; the printed P4 does not."""
+    condition near the trim (negative definite form), so the GPMN law returns it unchanged,
+    also along the form's worst direction; with the printed P4 the law is changed."""
     plant = plants.make("helicopter-nominal")
+    chains = helicopter_hinf._chains(plant)
+    fl_block = helicopter_hinf.fl_clf_block()
+    eig, vec = np.linalg.eigh(_hinf_form(fl_block, chains))
+    assert eig.max() < 0
+    assert np.linalg.eigvalsh(_hinf_form(helicopter_hinf.P4, chains)).max() > 0
     gains = helicopter_hinf.chain_gains(helicopter_hinf.FL_POLE)
     rng = np.random.default_rng(1)
     z = rng.normal(size=(200, 8)) * [0.05, 0.2, 1.0, 3.0, 0.05, 0.2, 1.0, 3.0]
+    z = np.vstack([z, 1e-3 * vec[:, -1], 1e-2 * vec[:, -1]])
     v = -np.stack([z[:, :4] @ gains, z[:, 4:] @ gains], axis=1)
     changed = {}
-    for name, block in (("fl_clf", helicopter_hinf.fl_clf_block()),
-                        ("printed", helicopter_hinf.P4)):
+    for name, block in (("fl_clf", fl_block), ("printed", helicopter_hinf.P4)):
         problem = helicopter_hinf.hinf_enmpc(plant, clf_block=block).inner.problem
         u = np.stack([problem.gpmn(zi, vi) for zi, vi in zip(z, v, strict=True)])
         changed[name] = int(np.sum(np.abs(u - v).max(axis=1) > 1e-9 * (1 + np.abs(v).max())))
