@@ -369,13 +369,11 @@ def project_rows(
         return xi - step[:, None] * a, flat & (b < 0.0)
     safe = np.where(flat, 1.0, aa)
     empty = b < _min_over_u_rows(a, u_bound, u_box) - 1e-12 * (1.0 + np.abs(b))
-    if u_bound is not None and xi.shape[1] == 1:
-        radius = np.array([u_bound])
-        out = _halfspace_interval(a[:, 0], b, xi[:, 0], -radius, radius)[:, None]
+    if xi.shape[1] == 1:  # one input: a ball is an interval too
+        lo, hi = u_box if u_box is not None else (np.array([-u_bound]), np.array([u_bound]))
+        out = _halfspace_interval(a[:, 0], b, xi[:, 0], lo, hi)[:, None]
     elif u_bound is not None:
         out = _halfspace_ball(a, b, aa, safe, xi, u_bound)
-    elif u_box is not None and xi.shape[1] == 1:
-        out = _halfspace_interval(a[:, 0], b, xi[:, 0], *u_box)[:, None]
     else:
         out = np.stack([_halfspace_box(ar, br, xr, *u_box) if not (e or f)
                         else np.clip(xr, *u_box)

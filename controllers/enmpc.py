@@ -175,25 +175,23 @@ class BatchGPMN:
         self.problem = problem
         self.dynamics = dynamics
         clf = problem.clf
-        # QuadraticCLF's own V_x = 2 P x and sigma = s |x|^2 are inlined (the hot path)
-        self.quadratic = (isinstance(clf, QuadraticCLF)
-                          and type(clf).gradient is QuadraticCLF.gradient
-                          and type(clf).sigma is QuadraticCLF.sigma)
-        self.grad = vectorise(clf.gradient, n)
-        self.sigma = vectorise(clf.sigma, n)
+        if (isinstance(clf, QuadraticCLF) and type(clf).gradient is QuadraticCLF.gradient
+                and type(clf).sigma is QuadraticCLF.sigma):  # V_x = 2 P x inlined (hot path)
+            two_p, scale = 2.0 * clf.p, clf.sigma_scale
+            self.grad = lambda x: x @ two_p
+            self.sigma = lambda x: scale * np.einsum("bn,bn->b", x, x)
+        else:
+            grad, sigma = vectorise(clf.gradient, n), vectorise(clf.sigma, n)
+            self.grad = grad
+            self.sigma = lambda x: sigma(x).reshape(-1)
         self.tightened = type(problem).tightening is not CLFProblem.tightening
 
     def constraint(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(f, g, a, b)`` at ``x (B, n)``: dynamics and ``K_V = {u: a.u <= b}``."""
         f, g = self.dynamics(x)
-        clf = self.problem.clf
-        if self.quadratic:
-            vx = x @ (2.0 * clf.p)
-            sigma = clf.sigma_scale * np.einsum("bn,bn->b", x, x)
-        else:
-            vx, sigma = self.grad(x), self.sigma(x).reshape(-1)
+        vx = self.grad(x)
         a = np.einsum("bn,bnm->bm", vx, g)
-        b = -sigma - np.einsum("bn,bn->b", vx, f)
+        b = -self.sigma(x) - np.einsum("bn,bn->b", vx, f)
         if self.tightened:
             b -= self.problem.tightening(x)
         return f, g, a, b
@@ -653,7 +651,7 @@ def pendulum_enmpc(
 ) -> ENMPC:
     """:class:`ENMPC` in the closest setting of SPEC §2 (``T_o = 0.1``, ``Z = 1e-4 I``).
 
-    Without an ``optimiser`` the default :class:`CMAESOptimiser` runs under a hard
+    Without an ``optimiser`` the default :class:`CMAESOptimiser` runs under a
     ``Budget(ms=4.8)`` unless ``budget`` is given (as many generations as fit: about
     ten at ``T = 0.6``, four at ``T = 1.5``).
     """

@@ -82,6 +82,11 @@ class OmniFL(_ModelFL):
         return {"controller": self.name, "kp": self.kp, "kd": self.kd}
 
 
+CHAIN_A = np.diag(np.ones(3), 1)
+"""One position chain (position, rate, acceleration, jerk): ``z' = A z + B snap``."""
+CHAIN_B = np.array([[0.0], [0.0], [0.0], [1.0]])
+
+
 class HelicopterChains:
     """Feedback-linearising coordinates of the hover model (SPEC §2 Ex. 3).
 
@@ -176,9 +181,7 @@ class HelicopterChains:
 
     def model(self) -> ControlAffineModel:
         """``z' = A z + B v`` (two integrator chains); ``from_plant_state`` is :meth:`z`."""
-        a = np.kron(np.eye(2), np.diag(np.ones(3), 1))
-        b = np.zeros((8, 2))
-        b[3, 0] = b[7, 1] = 1.0
+        a, b = np.kron(np.eye(2), CHAIN_A), np.kron(np.eye(2), CHAIN_B)
         return ControlAffineModel(
             lambda z: z @ a.T, lambda z: np.broadcast_to(b, np.shape(z)[:-1] + b.shape),
             ("x", "x_rate", "x_acc", "x_jerk", "y", "y_rate", "y_acc", "y_jerk"),

@@ -115,11 +115,11 @@ class GeneticOptimiser:
     ) -> OptimiseResult:
         """See :class:`Optimiser`."""
         start = time.perf_counter()
-        budget, rng, lo, hi, theta0 = _prepare(budget, self.seed, bounds, theta0)
+        budget, rng, lo, hi, theta0 = _prepare(budget, self.seed, bounds, theta0,
+                                               self.population)
         ps, p = self.population, theta0.size
         pop = rng.uniform(lo, hi, (ps, p))
         pop[0] = theta0
-        _check_first_batch(budget, ps)
         cost = finite_or_inf(cost_batch(pop))
         evals, batch_ms = ps, _ms(start)
         n_kids = ps - self.elite
@@ -198,7 +198,7 @@ class CMAESOptimiser:
     ) -> OptimiseResult:
         """See :class:`Optimiser`."""
         start = time.perf_counter()
-        budget, rng, lo, hi, mean = _prepare(budget, self.seed, bounds, theta0)
+        budget, rng, lo, hi, mean = _prepare(budget, self.seed, bounds, theta0, self.scouts)
         n, lam = mean.size, self.population
         n_far = int(self.explore * self.scouts)
         scouts = np.vstack([
@@ -206,7 +206,6 @@ class CMAESOptimiser:
             mean + self.sigma0 * rng.standard_normal((self.scouts - 1 - n_far, n)),
         ])
         scouts = np.clip(scouts, lo, hi)
-        _check_first_batch(budget, self.scouts)
         cost = finite_or_inf(cost_batch(scouts))
         evals, batch_ms = self.scouts, _ms(start)  # batch time hardly depends on its size
         best = int(np.argmin(cost))
@@ -257,9 +256,10 @@ class CMAESOptimiser:
 
 
 def _prepare(budget: Budget | None, seed: int, bounds: tuple[np.ndarray, np.ndarray],
-             theta0: np.ndarray
+             theta0: np.ndarray, first_batch: int
              ) -> tuple[Budget, np.random.Generator, np.ndarray, np.ndarray, np.ndarray]:
-    """Default budget, the seeded generator, checked bounds and the clipped warm start."""
+    """Default budget (refused if smaller than ``first_batch`` evaluations), the seeded
+    generator, checked bounds and the clipped warm start."""
     theta0 = np.asarray(theta0, float).reshape(-1)
     try:
         lo, hi = (np.broadcast_to(np.asarray(b, float), theta0.shape).copy() for b in bounds)
@@ -270,14 +270,11 @@ def _prepare(budget: Budget | None, seed: int, bounds: tuple[np.ndarray, np.ndar
                               "with lo <= hi, like theta0")
     if not np.all(np.isfinite(theta0)):
         raise ControllerError("theta0 must be finite")
-    return (budget or Budget(evaluations=10**9), np.random.default_rng(seed), lo, hi,
-            np.clip(theta0, lo, hi))
-
-
-def _check_first_batch(budget: Budget, size: int) -> None:
-    if budget.evaluations < size:
+    budget = budget or Budget(evaluations=10**9)
+    if budget.evaluations < first_batch:
         raise ControllerError(f"the evaluation budget {budget.evaluations} is smaller than "
-                              f"the optimiser's first batch of {size}")
+                              f"the optimiser's first batch of {first_batch}")
+    return budget, np.random.default_rng(seed), lo, hi, np.clip(theta0, lo, hi)
 
 
 def _ms(start: float) -> float:

@@ -70,8 +70,13 @@ from tqdm.auto import tqdm  # noqa: E402
 
 import plants  # noqa: E402
 from controllers.clf import HInfCLFProblem, QuadraticCLF  # noqa: E402
-from controllers.enmpc import ENMPC, trajectory_cost  # noqa: E402
-from controllers.feedback_linearization import HelicopterChains, HelicopterFL  # noqa: E402
+from controllers.enmpc import ENMPC, QuadraticStageCost, trajectory_cost  # noqa: E402
+from controllers.feedback_linearization import (  # noqa: E402
+    CHAIN_A,
+    CHAIN_B,
+    HelicopterChains,
+    HelicopterFL,
+)
 from controllers.guides import BernsteinGuide  # noqa: E402
 from controllers.population import (  # noqa: E402
     Budget,
@@ -99,13 +104,12 @@ BUDGET_MS = 300.0
 DOCUMENT = {"hinf_enmpc": 3280.0, "fl": 5741.0}
 
 
-def index(s: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """Stage cost of eq. 55, ``s' W s + alpha' alpha`` (batched over leading axes)."""
-    return np.einsum("...i,ij,...j->...", s, INDEX_WEIGHTS, s) + np.sum(alpha * alpha, -1)
+INDEX = QuadraticStageCost(INDEX_WEIGHTS, np.eye(2))
+"""Stage cost of eq. 55, ``s' W s + alpha' alpha`` (``Q = I``)."""
 
 
 class ChainIndex:
-    """Eq. 55's stage cost for chain states and snaps: ``index(T^-1(z), alpha(z, v))``.
+    """Eq. 55's stage cost for chain states and snaps: ``INDEX(T^-1(z), alpha(z, v))``.
 
     The predicted ``alpha`` is the nominal one (the disturbance compensation is left
     out of the predictions).
@@ -116,14 +120,12 @@ class ChainIndex:
 
     def __call__(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
         s = self.chains.state(z)
-        return index(s, self.chains.attitude_acceleration(s, v, check=False))
+        return INDEX(s, self.chains.attitude_acceleration(s, v, check=False))
 
 
 def fl_clf_block(pole: float = FL_POLE, q: float = CLF_Q) -> np.ndarray:
     """``P`` of one chain with ``(A - BK)' P + P (A - BK) = -q I`` for the FL gains ``K``."""
-    a = np.diag(np.ones(3), 1)
-    b = np.array([[0.0], [0.0], [0.0], [1.0]])
-    closed = a - b @ chain_gains(pole)[None]
+    closed = CHAIN_A - CHAIN_B @ chain_gains(pole)[None]
     return solve_continuous_lyapunov(closed.T, -q * np.eye(4))
 
 
@@ -203,7 +205,7 @@ def evaluate(plant: Any, controller: HelicopterFL, duration: float) -> tuple[dic
     ms = traj.stats.get("inner_opt_ms", np.array([np.nan]))
     ms = ms[np.isfinite(ms)]
     out = {
-        "index": trajectory_cost(traj, plant.nominal, index, 1.0 / _inertia(plant)),
+        "index": trajectory_cost(traj, plant.nominal, INDEX, 1.0 / _inertia(plant)),
         "max_position_error_m": float(np.abs(pos).max()),
         "rms_position_error_m": float(np.sqrt(np.mean(pos**2))),
         "max_position_error_after_5s_m": float(np.abs(pos[settled]).max()),

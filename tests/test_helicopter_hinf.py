@@ -7,6 +7,7 @@ import json
 import numpy as np
 
 import plants
+from controllers.feedback_linearization import CHAIN_A, CHAIN_B
 from experiments import helicopter_hinf
 
 
@@ -44,9 +45,7 @@ def test_helicopter_hinf_quick(tmp_path):
 def _hinf_form(block: np.ndarray, chains) -> np.ndarray:
     """Quadratic form of the H-inf decrease condition under the FL law at the trim:
     ``Acl'P + P Acl + 2 P E E' P / gamma^2 + C'C / 2 + sigma I`` (<= 0: condition met)."""
-    a = np.kron(np.eye(2), np.diag(np.ones(3), 1))
-    b = np.zeros((8, 2))
-    b[3, 0] = b[7, 1] = 1.0
+    a, b = np.kron(np.eye(2), CHAIN_A), np.kron(np.eye(2), CHAIN_B)
     gains = helicopter_hinf.chain_gains(helicopter_hinf.FL_POLE)
     closed = a - b @ np.kron(np.eye(2), gains[None])
     p = np.kron(np.eye(2), block)
