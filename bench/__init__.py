@@ -1,7 +1,7 @@
 """Speed and scale benchmarks (tables and --json), each beside a peer.
 
-Suites: ``plants`` (:mod:`bench.plants`), ``identification`` (:mod:`bench.identification`),
-``nngpc`` (:mod:`bench.nngpc`), ``adp`` (:mod:`bench.adp`), ``enmpc`` (:mod:`bench.enmpc`).
+Suites: ``plants``, ``identification``, ``nngpc``, ``adp`` and ``enmpc``, one module each
+(:mod:`plantlab.bench.plants`, ...).
 ``plantlab bench`` runs them all.
 """
 
@@ -13,8 +13,8 @@ import json
 def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
                plants: list[str] | None = None) -> list[dict]:
     """Run the named suites; print one table each (or all rows as one JSON list)."""
-    from bench import adp, common, enmpc, identification, nngpc
-    from bench import plants as plant_bench
+    from plantlab.bench import adp, common, enmpc, identification, nngpc
+    from plantlab.bench import plants as plant_bench
 
     rows: list[dict] = []
     for suite in suites:

@@ -1,6 +1,6 @@
 """ADP algorithms on the power plant: iterations, wall time and data to a relative error 1e-6.
 
-Run ``python -m bench.adp [--quick] [--json]``. Every algorithm solves the power plant of
+Run ``python -m plantlab.bench.adp [--quick] [--json]``. Every algorithm solves the power plant of
 SPEC §4 (Q = I, R = 1): the continuous ones (Kleinman, model-based CT HDP with T = 0.1 s,
 integral RL) against scipy's CARE, the discrete ones (value iteration, Hewer, DHP,
 data-based HDP, Q-learning in both schemes) on the zero-order hold at 0.1 s against the
@@ -19,12 +19,16 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-
-from bench.common import emit, row
-from bench.common import parser as bench_parser
-from controllers.adp.basis import value_kernel
-from controllers.adp.continuous import ct_hdp_model, integral_rl, kleinman, linear_simulator
-from controllers.adp.discrete import (
+from plantlab.bench.common import emit, row
+from plantlab.bench.common import parser as bench_parser
+from plantlab.controllers.adp.basis import value_kernel
+from plantlab.controllers.adp.continuous import (
+    ct_hdp_model,
+    integral_rl,
+    kleinman,
+    linear_simulator,
+)
+from plantlab.controllers.adp.discrete import (
     dhp,
     hdp_data,
     linear_step,
@@ -32,9 +36,9 @@ from controllers.adp.discrete import (
     q_learning,
     value_iteration,
 )
-from plants.linear import POWER_PLANT_A as A
-from plants.linear import POWER_PLANT_B as B
-from plants.linear import zoh
+from plantlab.plants.linear import POWER_PLANT_A as A
+from plantlab.plants.linear import POWER_PLANT_B as B
+from plantlab.plants.linear import zoh
 
 Q, R, TOL = np.eye(4), np.eye(1), 1e-6
 AD, BD = zoh(A, B, 0.1)

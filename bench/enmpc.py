@@ -1,6 +1,6 @@
 """ENMPC optimisers on the same problems: per-optimisation time and final criterion.
 
-Run ``python -m bench.enmpc [--quick] [--json]``. Three problem families, each a list of
+Run ``python -m plantlab.bench.enmpc [--quick] [--json]``. Three problem families, each a list of
 optimisation instants (warm start ``theta_last``, state ``x``) along a paper-mode closed loop
 driven by the document's GA 50 x 50 (update, then ``theta`` held for 0.1 s of RK4 at 0.01 s
 under the controller's own GPMN law, :meth:`ENMPC.law`); 30 instants (3 s) per family:
@@ -45,11 +45,10 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
-
-from bench.common import emit, row
-from bench.common import parser as bench_parser
-from controllers.clf import CLFProblem
-from controllers.enmpc import (
+from plantlab.bench.common import emit, row
+from plantlab.bench.common import parser as bench_parser
+from plantlab.controllers.clf import CLFProblem
+from plantlab.controllers.enmpc import (
     ENMPC,
     PENDULUM_BUDGET_MS,
     PENDULUM_TABLE1,
@@ -59,11 +58,11 @@ from controllers.enmpc import (
     pendulum_enmpc,
     pendulum_setting,
 )
-from controllers.guides import BernsteinGuide
-from controllers.population import Budget, CMAESOptimiser, GeneticOptimiser, Optimiser
-from experiments.omni_enmpc import BUDGET_MS, OMNI_TABLE4, omni_enmpc
-from plants.cartpole import CartPoleParams
-from plants.nominal import ControlAffineModel
+from plantlab.controllers.guides import BernsteinGuide
+from plantlab.controllers.population import Budget, CMAESOptimiser, GeneticOptimiser, Optimiser
+from plantlab.experiments.omni_enmpc import BUDGET_MS, OMNI_TABLE4, omni_enmpc
+from plantlab.plants.cartpole import CartPoleParams
+from plantlab.plants.nominal import ControlAffineModel
 
 T_PENDULUM = 1.5
 INSTANTS, QUICK_INSTANTS = 30, 5

@@ -1,6 +1,6 @@
 """NNARX training speed: Levenberg-Marquardt (ours, numpy) vs torch L-BFGS and Adam.
 
-Run ``python -m bench.identification [--quick] [--json] [--data PATH.npz]``. The study's
+Run ``python -m plantlab.bench.identification [--quick] [--json] [--data PATH.npz]``. The study's
 model, NNARX(4, 4, 1) with 12 hidden units (121 weights), is trained from the same seeded
 initial weights on 3000 samples by :func:`identification.training.train_lm` and by
 :func:`identification.training.train_torch` (float64, one thread, ``lbfgs`` and ``adam``),
@@ -30,14 +30,14 @@ from typing import Any
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from plantlab.bench.common import emit, row  # noqa: E402
+from plantlab.bench.common import parser as bench_parser
+from plantlab.identification.collect import collect  # noqa: E402
+from plantlab.identification.dataset import Dataset  # noqa: E402
+from plantlab.identification.nnarx import Lags, NNARXModel, Scaling  # noqa: E402
+from plantlab.identification.training import TrainingResult, train_lm, train_torch  # noqa: E402
 
-import plants  # noqa: E402
-from bench.common import emit, row  # noqa: E402
-from bench.common import parser as bench_parser
-from identification.collect import collect  # noqa: E402
-from identification.dataset import Dataset  # noqa: E402
-from identification.nnarx import Lags, NNARXModel, Scaling  # noqa: E402
-from identification.training import TrainingResult, train_lm, train_torch  # noqa: E402
+from plantlab import plants  # noqa: E402
 
 LAGS, HIDDEN, SAMPLES = Lags(4, 4, 1), 12, 3000
 

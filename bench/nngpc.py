@@ -1,6 +1,6 @@
 """NNGPC optimiser speed and accuracy against peer solvers on the same criterion.
 
-Run ``python -m bench.nngpc [--quick] [--json] [--model PATH.npz]``. The problems are the
+Run ``python -m plantlab.bench.nngpc [--quick] [--json] [--model PATH.npz]``. The problems are the
 samples of a closed loop of :class:`controllers.nngpc.NNGPC` (defaults N1=1, N2=10, Nu=2,
 rho=0.05, u in [-5, 5]) on the model itself following steps of increasing amplitude
 (0.02 .. 0.24 m); each sample's criterion and warm start are recorded, then every solver
@@ -38,12 +38,11 @@ from typing import Any
 
 import numpy as np
 import scipy.optimize
-
-from bench.common import parser as bench_parser
-from bench.common import row
-from controllers.nngpc import NNGPC, GPCCriterion
-from controllers.optim import LinearConstraints, minimize_bfgs
-from identification.nnarx import Lags, NNARXModel, Scaling
+from plantlab.bench.common import parser as bench_parser
+from plantlab.bench.common import row
+from plantlab.controllers.nngpc import NNGPC, GPCCriterion
+from plantlab.controllers.optim import LinearConstraints, minimize_bfgs
+from plantlab.identification.nnarx import Lags, NNARXModel, Scaling
 
 LEVELS = (0.02, 0.05, -0.05, 0.1, -0.1, 0.2, -0.2, 0.24)
 TARGETS = {"median_ms": 0.5, "p99_ms": 2.0, "gap_max": 1e-6}
@@ -68,12 +67,13 @@ def pneumatic_like_model(seed: int = 0, hidden: int = 12, alpha: float = 0.25) -
     w2[8:hidden] = rng.normal(0.0, 0.03, hidden - 8)
     w2[-1] = -w2[:hidden] @ np.tanh(w1[:, -1])
     return NNARXModel(Lags(4, 4, 1), w1, w2, Scaling(0.0, 0.1, 0.0, 2.0),
-                      {"dt": 0.1, "source": "bench.nngpc.pneumatic_like_model", "seed": seed})
+                      {"dt": 0.1, "source": "plantlab.bench.nngpc.pneumatic_like_model",
+                       "seed": seed})
 
 
 def identified_model(seed: int = 0) -> NNARXModel:
     """NNARX(4,4,1), 12 units, identified on the MuJoCo pneumatic servo (one LM restart)."""
-    from experiments.identify import collect_and_fit
+    from plantlab.experiments.identify import collect_and_fit
 
     return collect_and_fit("pneumatic", restarts=1, seed=seed).model
 

@@ -1,6 +1,6 @@
 """Plant-library speed: physics steps/s, closed-loop real-time factor, render rate, batches.
 
-Run ``python -m bench.plants [--quick] [--json]`` or ``plantlab bench``. Each row compares
+Run ``python -m plantlab.bench.plants [--quick] [--json]`` or ``plantlab bench``. Each row compares
 our number with a peer measured in the same run (or with the issue's target):
 
 - ``steps_per_s``: physics substeps per second through ``Plant.step`` (zero input) vs a
@@ -29,15 +29,15 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+from plantlab.bench.common import emit, row  # noqa: E402
+from plantlab.bench.common import parser as bench_parser
+from plantlab.controllers import make_controller  # noqa: E402
+from plantlab.controllers.registry import BASELINES, scenario  # noqa: E402
+from plantlab.plants.batch import closed_loop_batch, open_loop_batch  # noqa: E402
+from plantlab.plants.rollout import rollout  # noqa: E402
+from plantlab.plants.video import render_rate  # noqa: E402
 
-import plants  # noqa: E402
-from bench.common import emit, row  # noqa: E402
-from bench.common import parser as bench_parser
-from controllers import make_controller  # noqa: E402
-from controllers.registry import BASELINES, scenario  # noqa: E402
-from plants.batch import closed_loop_batch, open_loop_batch  # noqa: E402
-from plants.rollout import rollout  # noqa: E402
-from plants.video import render_rate  # noqa: E402
+from plantlab import plants  # noqa: E402
 
 RTF_TARGET = {"omni": 10.0}
 

@@ -96,11 +96,10 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-
-from controllers.base import Controller, ControllerError, as_vector
-from controllers.references import JointTrajectory
-from plants.base import Plant
-from plants.rigid_body import RigidBodyModel
+from plantlab.controllers.base import Controller, ControllerError, as_vector
+from plantlab.controllers.references import JointTrajectory
+from plantlab.plants.base import Plant
+from plantlab.plants.rigid_body import RigidBodyModel
 
 #: Moore-Penrose guard radius on ``|z2|`` (rad/s)
 PINV_EPS = 1e-3

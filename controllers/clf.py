@@ -23,9 +23,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-
-from controllers.base import ControllerError, as_matrix, as_vector
-from plants.nominal import ControlAffineModel
+from plantlab.controllers.base import ControllerError, as_matrix, as_vector
+from plantlab.plants.nominal import ControlAffineModel
 
 _A_ZERO = 1e-30  # |V_x g|^2 below this is treated as V_x g = 0
 

@@ -14,11 +14,10 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
-
-from controllers.base import Controller, ControllerError, as_matrix
-from controllers.references import JointTrajectory
-from plants.base import Plant
-from plants.rigid_body import RigidBodyModel
+from plantlab.controllers.base import Controller, ControllerError, as_matrix
+from plantlab.controllers.references import JointTrajectory
+from plantlab.plants.base import Plant
+from plantlab.plants.rigid_body import RigidBodyModel
 
 TimeSignal = Callable[[float], np.ndarray]
 

@@ -30,19 +30,18 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-
-from controllers.base import Controller, ControllerError, as_matrix, as_vector
-from controllers.clf import CLFProblem, QuadraticCLF, project_rows
-from controllers.guides import BernsteinGuide
-from controllers.population import (
+from plantlab.controllers.base import Controller, ControllerError, as_matrix, as_vector
+from plantlab.controllers.clf import CLFProblem, QuadraticCLF, project_rows
+from plantlab.controllers.guides import BernsteinGuide
+from plantlab.controllers.population import (
     Budget,
     CMAESOptimiser,
     GeneticOptimiser,
     Optimiser,
     finite_or_inf,
 )
-from plants.cartpole import CartPoleParams, pendulum_model
-from plants.nominal import ControlAffineModel
+from plantlab.plants.cartpole import CartPoleParams, pendulum_model
+from plantlab.plants.nominal import ControlAffineModel
 
 BatchDynamics = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 

@@ -17,9 +17,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-
-from controllers.base import Controller, ControllerError, as_vector
-from plants.nominal import ControlAffineModel
+from plantlab.controllers.base import Controller, ControllerError, as_vector
+from plantlab.plants.nominal import ControlAffineModel
 
 
 def _check_gains(gains: Any, n: int, what: str) -> np.ndarray:

@@ -6,8 +6,7 @@ import itertools
 from math import factorial
 
 import numpy as np
-
-from controllers.base import ControllerError
+from plantlab.controllers.base import ControllerError
 
 
 class BernsteinGuide:

@@ -8,11 +8,10 @@ from typing import Any
 import mujoco
 import numpy as np
 import scipy.linalg
-
-from controllers.base import Controller, ControllerError, as_matrix, as_vector
-from plants.base import Plant
-from plants.linear import zoh
-from plants.nominal import ControlAffineModel
+from plantlab.controllers.base import Controller, ControllerError, as_matrix, as_vector
+from plantlab.plants.base import Plant
+from plantlab.plants.linear import zoh
+from plantlab.plants.nominal import ControlAffineModel
 
 
 class PID(Controller):

@@ -47,12 +47,11 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from plantlab.controllers.base import Controller, ControllerError
+from plantlab.controllers.optim import LinearConstraints, OptimResult, minimize_bfgs
+from plantlab.identification.errors import IdentificationError
+from plantlab.identification.nnarx import Lags, NNARXModel
 from scipy.linalg.blas import dtbsv
-
-from controllers.base import Controller, ControllerError
-from controllers.optim import LinearConstraints, OptimResult, minimize_bfgs
-from identification.errors import IdentificationError
-from identification.nnarx import Lags, NNARXModel
 
 Preview = Callable[[float], np.ndarray]
 

@@ -6,8 +6,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-
-from controllers.base import Controller, ControllerError
+from plantlab.controllers.base import Controller, ControllerError
 
 
 class Playback(Controller):

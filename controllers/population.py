@@ -21,8 +21,7 @@ from collections.abc import Callable
 from typing import NamedTuple, Protocol
 
 import numpy as np
-
-from controllers.base import ControllerError
+from plantlab.controllers.base import ControllerError
 
 CostBatch = Callable[[np.ndarray], np.ndarray]
 

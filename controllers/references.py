@@ -6,8 +6,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 import ruckig
-
-from controllers.base import ControllerError
+from plantlab.controllers.base import ControllerError
 
 Reference = Callable[[float], np.ndarray]
 

@@ -11,15 +11,20 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-
-from controllers.base import Controller, ControllerError
-from controllers.blf import BLFAdaptiveNN, BLFModelBased
-from controllers.computed_torque import ComputedTorque, JointPD
-from controllers.linear import LQR, PID
-from controllers.playback import Playback
-from controllers.references import JointTrajectory, Reference, constant, smooth_moves, steps
-from controllers.robot_nn import NNRobotController
-from plants.base import Plant
+from plantlab.controllers.base import Controller, ControllerError
+from plantlab.controllers.blf import BLFAdaptiveNN, BLFModelBased
+from plantlab.controllers.computed_torque import ComputedTorque, JointPD
+from plantlab.controllers.linear import LQR, PID
+from plantlab.controllers.playback import Playback
+from plantlab.controllers.references import (
+    JointTrajectory,
+    Reference,
+    constant,
+    smooth_moves,
+    steps,
+)
+from plantlab.controllers.robot_nn import NNRobotController
+from plantlab.plants.base import Plant
 
 #: PID/PD gains per plant (SI units of the plant's signals)
 PID_GAINS: dict[str, dict[str, Any]] = {
@@ -74,8 +79,8 @@ def _playback(plant: Plant, file: str | None = None, u: Any = None) -> Playback:
 
 
 def _nngpc(plant: Plant, model: str | None = None, **params: Any) -> Controller:
-    from controllers.nngpc import NNGPC
-    from identification.nnarx import NNARXModel
+    from plantlab.controllers.nngpc import NNGPC
+    from plantlab.identification.nnarx import NNARXModel
 
     if model is None:
         raise ControllerError("nngpc needs model=PATH.npz (an NNARX model from plantlab identify)")

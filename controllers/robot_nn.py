@@ -42,16 +42,15 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-
-from controllers.base import ControllerError
-from controllers.computed_torque import (
+from plantlab.controllers.base import ControllerError
+from plantlab.controllers.computed_torque import (
     JointTracking,
     TimeSignal,
     gain_matrix,
     trajectory_acceleration,
 )
-from controllers.references import JointTrajectory
-from plants.base import Plant
+from plantlab.controllers.references import JointTrajectory
+from plantlab.plants.base import Plant
 
 #: default gains for the rehabilitation arm (SPEC §5), measured on its 30 s study task:
 #: ``Kv r`` is close to the arm's PD baseline (``Kv = Kd = (10, 2)``, ``Kv Lambda =

@@ -21,13 +21,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from plantlab.controllers.adp.discrete import ADPResult, plant_step, q_learning  # noqa: E402
+from plantlab.controllers.linear import LQR  # noqa: E402
+from plantlab.controllers.registry import LQR_WEIGHTS, scenario  # noqa: E402
+from plantlab.plants.rollout import rollout  # noqa: E402
+from plantlab.plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
 
-import plants  # noqa: E402
-from controllers.adp.discrete import ADPResult, plant_step, q_learning  # noqa: E402
-from controllers.linear import LQR  # noqa: E402
-from controllers.registry import LQR_WEIGHTS, scenario  # noqa: E402
-from plants.rollout import rollout  # noqa: E402
-from plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
+from plantlab import plants  # noqa: E402
 
 #: per plant: wrong model for K0, state sampling scale, probing noise (input units)
 CASES: dict[str, dict[str, Any]] = {

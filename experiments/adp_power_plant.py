@@ -24,18 +24,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.linalg  # noqa: E402
-
-from controllers.adp.basis import IterateHistory, value_kernel  # noqa: E402
-from controllers.adp.continuous import (  # noqa: E402
+from plantlab.controllers.adp.basis import IterateHistory, value_kernel  # noqa: E402
+from plantlab.controllers.adp.continuous import (  # noqa: E402
     ct_hdp_model,
     integral_rl,
     kleinman,
     linear_simulator,
 )
-from controllers.adp.discrete import linear_step, q_learning  # noqa: E402
-from controllers.adp.hinf import hinf_q_learning  # noqa: E402
-from plants.linear import F16_A, F16_B, F16_E, POWER_PLANT_A, POWER_PLANT_B, zoh  # noqa: E402
-from plants.trajectory import atomic_write, write_json  # noqa: E402
+from plantlab.controllers.adp.discrete import linear_step, q_learning  # noqa: E402
+from plantlab.controllers.adp.hinf import hinf_q_learning  # noqa: E402
+from plantlab.plants.linear import F16_A, F16_B, F16_E, POWER_PLANT_A, POWER_PLANT_B, zoh  # noqa: E402
+from plantlab.plants.trajectory import atomic_write, write_json  # noqa: E402
 
 Q, R = np.eye(4), np.eye(1)
 X0 = np.array([1.0, 0.5, -0.5, 0.2])

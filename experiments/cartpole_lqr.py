@@ -10,13 +10,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from plantlab.controllers import make_controller
+from plantlab.plants.plotting import plot_response
+from plantlab.plants.rollout import rollout
+from plantlab.plants.trajectory import write_json
+from plantlab.plants.video import write_video
 
-import plants
-from controllers import make_controller
-from plants.plotting import plot_response
-from plants.rollout import rollout
-from plants.trajectory import write_json
-from plants.video import write_video
+from plantlab import plants
 
 
 def run(out: Path, quick: bool = False, seed: int = 0, video: bool = True) -> dict[str, Any]:

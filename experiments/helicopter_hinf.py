@@ -65,28 +65,28 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy.linalg import solve_continuous_lyapunov  # noqa: E402
-from tqdm.auto import tqdm  # noqa: E402
-
-import plants  # noqa: E402
-from controllers.clf import HInfCLFProblem, QuadraticCLF  # noqa: E402
-from controllers.enmpc import ENMPC, QuadraticStageCost, trajectory_cost  # noqa: E402
-from controllers.feedback_linearization import (  # noqa: E402
+from plantlab.controllers.clf import HInfCLFProblem, QuadraticCLF  # noqa: E402
+from plantlab.controllers.enmpc import ENMPC, QuadraticStageCost, trajectory_cost  # noqa: E402
+from plantlab.controllers.feedback_linearization import (  # noqa: E402
     CHAIN_A,
     CHAIN_B,
     HelicopterChains,
     HelicopterFL,
 )
-from controllers.guides import BernsteinGuide  # noqa: E402
-from controllers.population import (  # noqa: E402
+from plantlab.controllers.guides import BernsteinGuide  # noqa: E402
+from plantlab.controllers.population import (  # noqa: E402
     Budget,
     CMAESOptimiser,
     GeneticOptimiser,
     Optimiser,
 )
-from plants.rollout import rollout  # noqa: E402
-from plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
-from plants.video import write_video  # noqa: E402
+from plantlab.plants.rollout import rollout  # noqa: E402
+from plantlab.plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
+from plantlab.plants.video import write_video  # noqa: E402
+from scipy.linalg import solve_continuous_lyapunov  # noqa: E402
+from tqdm.auto import tqdm  # noqa: E402
+
+from plantlab import plants  # noqa: E402
 
 P4 = np.array([[14.48, 11.45, 3.99, 0.74], [11.45, 9.77, 3.44, 0.66],
                [3.99, 3.44, 1.28, 0.24], [0.74, 0.66, 0.24, 0.05]])

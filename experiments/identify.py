@@ -17,21 +17,21 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-
-import plants  # noqa: E402
-from identification.collect import collect, loop_simulation  # noqa: E402
-from identification.dataset import Dataset  # noqa: E402
-from identification.errors import IdentificationError  # noqa: E402
-from identification.nnarx import Lags, NNARXModel  # noqa: E402
-from identification.structure import (  # noqa: E402
+from plantlab.identification.collect import collect, loop_simulation  # noqa: E402
+from plantlab.identification.dataset import Dataset  # noqa: E402
+from plantlab.identification.errors import IdentificationError  # noqa: E402
+from plantlab.identification.nnarx import Lags, NNARXModel  # noqa: E402
+from plantlab.identification.structure import (  # noqa: E402
     best_hidden,
     hidden_sweep,
     lipschitz_orders,
     plot_sweep,
 )
-from identification.training import fit_nnarx  # noqa: E402
-from identification.validation import nrmse, plot_validation, validate  # noqa: E402
-from plants.trajectory import atomic_write, write_json  # noqa: E402
+from plantlab.identification.training import fit_nnarx  # noqa: E402
+from plantlab.identification.validation import nrmse, plot_validation, validate  # noqa: E402
+from plantlab.plants.trajectory import atomic_write, write_json  # noqa: E402
+
+from plantlab import plants  # noqa: E402
 
 #: the study's model orders NNARX(4, 4, 1)
 STUDY_LAGS = Lags(4, 4, 1)

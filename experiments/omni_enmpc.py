@@ -94,10 +94,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from tqdm.auto import tqdm  # noqa: E402
-
-from controllers.clf import CLFProblem, QuadraticCLF  # noqa: E402
-from controllers.enmpc import (  # noqa: E402
+from plantlab.controllers.clf import CLFProblem, QuadraticCLF  # noqa: E402
+from plantlab.controllers.enmpc import (  # noqa: E402
     ENMPC,
     BatchDynamics,
     ClosedLoopResult,
@@ -106,14 +104,15 @@ from controllers.enmpc import (  # noqa: E402
     closed_loop_cost,
     trajectory_cost,
 )
-from controllers.feedback_linearization import OmniFL  # noqa: E402
-from controllers.guides import BernsteinGuide  # noqa: E402
-from controllers.population import Budget, CMAESOptimiser  # noqa: E402
-from plants.nominal import ControlAffineModel  # noqa: E402
-from plants.omni import WHEELS, OmniRobot, printed_model  # noqa: E402
-from plants.rollout import rollout  # noqa: E402
-from plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
-from plants.video import write_video  # noqa: E402
+from plantlab.controllers.feedback_linearization import OmniFL  # noqa: E402
+from plantlab.controllers.guides import BernsteinGuide  # noqa: E402
+from plantlab.controllers.population import Budget, CMAESOptimiser  # noqa: E402
+from plantlab.plants.nominal import ControlAffineModel  # noqa: E402
+from plantlab.plants.omni import WHEELS, OmniRobot, printed_model  # noqa: E402
+from plantlab.plants.rollout import rollout  # noqa: E402
+from plantlab.plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
+from plantlab.plants.video import write_video  # noqa: E402
+from tqdm.auto import tqdm  # noqa: E402
 
 _B = np.array([[1.125, 0.125], [0.125, 0.156]])
 _B3 = np.array([[1.125, 0.125], [0.125, 1.156]])

@@ -53,10 +53,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from tqdm.auto import tqdm  # noqa: E402
-
-import plants  # noqa: E402
-from controllers.enmpc import (  # noqa: E402
+from plantlab.controllers.enmpc import (  # noqa: E402
     PENDULUM_TABLE1,
     PENDULUM_X0,
     IntervalPolicy,
@@ -67,10 +64,13 @@ from controllers.enmpc import (  # noqa: E402
     pendulum_setting,
     trajectory_cost,
 )
-from controllers.population import GeneticOptimiser  # noqa: E402
-from plants.rollout import rollout  # noqa: E402
-from plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
-from plants.video import write_video  # noqa: E402
+from plantlab.controllers.population import GeneticOptimiser  # noqa: E402
+from plantlab.plants.rollout import rollout  # noqa: E402
+from plantlab.plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
+from plantlab.plants.video import write_video  # noqa: E402
+from tqdm.auto import tqdm  # noqa: E402
+
+from plantlab import plants  # noqa: E402
 
 HORIZONS = (0.6, 0.8, 1.0, 1.5)
 RAIL = 1e4

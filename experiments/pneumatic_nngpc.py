@@ -23,15 +23,15 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from plantlab.controllers.nngpc import NNGPC  # noqa: E402
+from plantlab.controllers.references import steps  # noqa: E402
+from plantlab.experiments.identify import identify  # noqa: E402
+from plantlab.identification.nnarx import Lags  # noqa: E402
+from plantlab.plants.rollout import rollout  # noqa: E402
+from plantlab.plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
+from plantlab.plants.video import write_video  # noqa: E402
 
-import plants  # noqa: E402
-from controllers.nngpc import NNGPC  # noqa: E402
-from controllers.references import steps  # noqa: E402
-from experiments.identify import identify  # noqa: E402
-from identification.nnarx import Lags  # noqa: E402
-from plants.rollout import rollout  # noqa: E402
-from plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
-from plants.video import write_video  # noqa: E402
+from plantlab import plants  # noqa: E402
 
 #: set-point levels (m): steps of 0.02, 0.05, 0.1, 0.2, 0.3 and 0.44 m, up and down
 LEVELS = (0.0, 0.01, -0.01, 0.025, -0.025, 0.05, -0.05, 0.1, -0.1, 0.15, -0.15, 0.22, -0.22)

@@ -6,7 +6,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from experiments import (
+from plantlab.experiments import (
     adp_mujoco,
     adp_power_plant,
     cartpole_lqr,

@@ -30,19 +30,19 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from plantlab.controllers.base import Controller  # noqa: E402
+from plantlab.controllers.blf import BLFAdaptiveNN, BLFModelBased  # noqa: E402
+from plantlab.controllers.computed_torque import ComputedTorque, JointPD  # noqa: E402
+from plantlab.controllers.references import JointTrajectory  # noqa: E402
+from plantlab.controllers.robot_nn import NNRobotController  # noqa: E402
+from plantlab.plants.base import Plant  # noqa: E402
+from plantlab.plants.errors import PlantError  # noqa: E402
+from plantlab.plants.rollout import rollout  # noqa: E402
+from plantlab.plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
+from plantlab.plants.video import write_video  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
-import plants  # noqa: E402
-from controllers.base import Controller  # noqa: E402
-from controllers.blf import BLFAdaptiveNN, BLFModelBased  # noqa: E402
-from controllers.computed_torque import ComputedTorque, JointPD  # noqa: E402
-from controllers.references import JointTrajectory  # noqa: E402
-from controllers.robot_nn import NNRobotController  # noqa: E402
-from plants.base import Plant  # noqa: E402
-from plants.errors import PlantError  # noqa: E402
-from plants.rollout import rollout  # noqa: E402
-from plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
-from plants.video import write_video  # noqa: E402
+from plantlab import plants  # noqa: E402
 
 KC1 = np.array([1.17, 2.17])
 KC2 = np.array([0.68, 1.18])

@@ -1,7 +1,7 @@
 """System identification: excitation signals, datasets, NNARX models, training, validation."""
 
-from identification.dataset import Dataset
-from identification.errors import IdentificationError
-from identification.nnarx import Lags, NNARXModel, Scaling
+from plantlab.identification.dataset import Dataset
+from plantlab.identification.errors import IdentificationError
+from plantlab.identification.nnarx import Lags, NNARXModel, Scaling
 
 __all__ = ["Dataset", "IdentificationError", "Lags", "NNARXModel", "Scaling"]

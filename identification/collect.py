@@ -17,14 +17,13 @@ import dataclasses
 from typing import Any
 
 import numpy as np
+from plantlab.identification.dataset import Dataset
+from plantlab.identification.errors import IdentificationError
+from plantlab.identification.excitation import BurstExcitation, burst_excitation
+from plantlab.identification.nnarx import NNARXModel
+from plantlab.plants.base import Plant
+from plantlab.plants.trajectory import package_versions
 from tqdm.auto import tqdm
-
-from identification.dataset import Dataset
-from identification.errors import IdentificationError
-from identification.excitation import BurstExcitation, burst_excitation
-from identification.nnarx import NNARXModel
-from plants.base import Plant
-from plants.trajectory import package_versions
 
 
 @dataclasses.dataclass(frozen=True)

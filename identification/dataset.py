@@ -13,9 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from identification.errors import IdentificationError
-from plants.trajectory import load_arrays, package_versions, save_arrays
+from plantlab.identification.errors import IdentificationError
+from plantlab.plants.trajectory import load_arrays, package_versions, save_arrays
 
 
 @dataclasses.dataclass

@@ -15,8 +15,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-
-from identification.errors import IdentificationError
+from plantlab.identification.errors import IdentificationError
 
 
 def _check(samples: int, dt: float) -> None:

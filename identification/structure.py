@@ -19,14 +19,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from plantlab.identification.dataset import Dataset  # noqa: E402
+from plantlab.identification.errors import IdentificationError  # noqa: E402
+from plantlab.identification.nnarx import Lags  # noqa: E402
+from plantlab.identification.training import fit_nnarx  # noqa: E402
+from plantlab.identification.validation import nrmse, one_step  # noqa: E402
+from plantlab.plants.trajectory import atomic_write  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
-
-from identification.dataset import Dataset  # noqa: E402
-from identification.errors import IdentificationError  # noqa: E402
-from identification.nnarx import Lags  # noqa: E402
-from identification.training import fit_nnarx  # noqa: E402
-from identification.validation import nrmse, one_step  # noqa: E402
-from plants.trajectory import atomic_write  # noqa: E402
 
 
 # ---------------------------------------------------------------------- hidden units

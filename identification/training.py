@@ -22,11 +22,10 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from plantlab.identification.dataset import Dataset
+from plantlab.identification.errors import IdentificationError
+from plantlab.identification.nnarx import Lags, NNARXModel, Scaling
 from tqdm.auto import tqdm
-
-from identification.dataset import Dataset
-from identification.errors import IdentificationError
-from identification.nnarx import Lags, NNARXModel, Scaling
 
 LAMBDA_MAX = 1e7
 """``train_lm`` gives up (``stop_reason="lambda"``) once lambda exceeds this (as ``marq``)."""

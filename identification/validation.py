@@ -25,11 +25,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
-from identification.dataset import Dataset  # noqa: E402
-from identification.errors import IdentificationError  # noqa: E402
-from identification.nnarx import NNARXModel  # noqa: E402
-from plants.trajectory import atomic_write  # noqa: E402
+from plantlab.identification.dataset import Dataset  # noqa: E402
+from plantlab.identification.errors import IdentificationError  # noqa: E402
+from plantlab.identification.nnarx import NNARXModel  # noqa: E402
+from plantlab.plants.trajectory import atomic_write  # noqa: E402
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,10 +15,9 @@ from collections.abc import Sequence
 
 import mujoco
 import numpy as np
-
-from plants.base import JointStatePlant, Signal
-from plants.errors import PlantError
-from plants.rigid_body import RigidBodyModel
+from plantlab.plants.base import JointStatePlant, Signal
+from plantlab.plants.errors import PlantError
+from plantlab.plants.rigid_body import RigidBodyModel
 
 
 @dataclasses.dataclass(frozen=True)

@@ -16,10 +16,10 @@ from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
+from plantlab.plants.errors import PlantError, check_finite
+from plantlab.plants.nominal import ControlAffineModel
 
-import mjcf
-from plants.errors import PlantError, check_finite
-from plants.nominal import ControlAffineModel
+from plantlab import mjcf
 
 
 @dataclasses.dataclass(frozen=True)

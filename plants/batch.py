@@ -17,11 +17,10 @@ from typing import Any
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
+from plantlab.plants.base import Plant
+from plantlab.plants.errors import PlantError, check_finite
+from plantlab.plants.trajectory import Trajectory
 from tqdm.auto import tqdm
-
-from plants.base import Plant
-from plants.errors import PlantError, check_finite
-from plants.trajectory import Trajectory
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -82,9 +81,9 @@ def open_loop_batch(
 
 
 def _closed_loop_worker(job: dict[str, Any]) -> tuple[int, Trajectory]:
-    from controllers.registry import make_controller, scenario
-    from plants.registry import make
-    from plants.rollout import rollout
+    from plantlab.controllers.registry import make_controller, scenario
+    from plantlab.plants.registry import make
+    from plantlab.plants.rollout import rollout
 
     plant = make(job["plant"], **job["plant_kwargs"])
     controller = make_controller(job["controller"], plant, **job["controller_kwargs"])

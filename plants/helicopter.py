@@ -13,10 +13,9 @@ import dataclasses
 
 import mujoco
 import numpy as np
-
-from plants.base import JointStatePlant, Signal
-from plants.errors import PlantError
-from plants.nominal import ControlAffineModel
+from plantlab.plants.base import JointStatePlant, Signal
+from plantlab.plants.errors import PlantError
+from plantlab.plants.nominal import ControlAffineModel
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,8 +15,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-
-from plants.errors import PlantError, check_finite
+from plantlab.plants.errors import PlantError, check_finite
 
 
 def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

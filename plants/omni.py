@@ -63,10 +63,9 @@ import types
 
 import mujoco
 import numpy as np
-
-from plants.base import Plant, Signal
-from plants.errors import PlantError
-from plants.nominal import ControlAffineModel
+from plantlab.plants.base import Plant, Signal
+from plantlab.plants.errors import PlantError
+from plantlab.plants.nominal import ControlAffineModel
 
 #: wheel drive directions in the body frame (SPEC §2 Ex. 2), wheels 1, 2, 3
 ALPHA = np.radians([120.0, 0.0, -120.0])

@@ -9,8 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-
-from plants.trajectory import Trajectory, atomic_write  # noqa: E402
+from plantlab.plants.trajectory import Trajectory, atomic_write  # noqa: E402
 
 
 def plot_response(traj: Trajectory, path: str | Path, title: str | None = None) -> Path:

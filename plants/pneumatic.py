@@ -60,9 +60,8 @@ from collections.abc import Sequence
 
 import mujoco
 import numpy as np
-
-from plants.base import Plant, Signal
-from plants.errors import PlantError
+from plantlab.plants.base import Plant, Signal
+from plantlab.plants.errors import PlantError
 
 #: ratio of specific heats of air
 K_AIR = 1.4

@@ -5,17 +5,17 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from plants.base import Plant
-from plants.errors import PlantError
+from plantlab.plants.base import Plant
+from plantlab.plants.errors import PlantError
 
 _PLANTS = {
-    "pneumatic": "plants.pneumatic:PneumaticServo",
-    "cartpole": "plants.cartpole:CartPole",
-    "omni": "plants.omni:OmniRobot",
-    "helicopter": "plants.helicopter:PlanarHelicopter",
-    "helicopter-nominal": "plants.helicopter:NominalHelicopter",
-    "arm": "plants.arm:RehabArm",
-    "arm-nominal": "plants.arm:NominalRehabArm",
+    "pneumatic": "plantlab.plants.pneumatic:PneumaticServo",
+    "cartpole": "plantlab.plants.cartpole:CartPole",
+    "omni": "plantlab.plants.omni:OmniRobot",
+    "helicopter": "plantlab.plants.helicopter:PlanarHelicopter",
+    "helicopter-nominal": "plantlab.plants.helicopter:NominalHelicopter",
+    "arm": "plantlab.plants.arm:RehabArm",
+    "arm-nominal": "plantlab.plants.arm:NominalRehabArm",
 }
 
 

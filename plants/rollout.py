@@ -6,10 +6,9 @@ from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
+from plantlab.plants.errors import PlantError, check_finite
+from plantlab.plants.trajectory import Trajectory, package_versions
 from tqdm.auto import tqdm
-
-from plants.errors import PlantError, check_finite
-from plants.trajectory import Trajectory, package_versions
 
 Signal = Callable[[float], Sequence[float]]
 

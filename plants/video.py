@@ -8,10 +8,9 @@ from pathlib import Path
 import imageio.v2 as imageio
 import mujoco
 import numpy as np
+from plantlab.plants.base import Plant
+from plantlab.plants.trajectory import Trajectory
 from tqdm.auto import tqdm
-
-from plants.base import Plant
-from plants.trajectory import Trajectory
 
 
 def frame_positions(traj: Trajectory, fps: float) -> np.ndarray:

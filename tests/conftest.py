@@ -4,4 +4,4 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import plants  # noqa: E402,F401  (imports mujoco after MUJOCO_GL is set)
+from plantlab import plants  # noqa: E402,F401  (imports mujoco after MUJOCO_GL is set)

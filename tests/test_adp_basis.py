@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from controllers.adp.basis import (
+from plantlab.controllers.adp.basis import (
     ADPError,
     IterateHistory,
     RecursiveLeastSquares,

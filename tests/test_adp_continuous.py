@@ -7,21 +7,27 @@ import inspect
 import numpy as np
 import pytest
 import scipy.linalg
-
-from controllers.adp.basis import ADPError
-from controllers.adp.continuous import (
+from plantlab.controllers.adp.basis import ADPError
+from plantlab.controllers.adp.continuous import (
     ct_hdp_model,
     integral_rl,
     kleinman,
     linear_simulator,
 )
-from controllers.adp.hinf import (
+from plantlab.controllers.adp.hinf import (
     game_kernel,
     game_value_iteration,
     hinf_q_learning,
     minimum_gamma,
 )
-from plants.linear import F16_A, F16_B, F16_E, POWER_PLANT_A, POWER_PLANT_B, f16_short_period
+from plantlab.plants.linear import (
+    F16_A,
+    F16_B,
+    F16_E,
+    POWER_PLANT_A,
+    POWER_PLANT_B,
+    f16_short_period,
+)
 
 Q4, R1 = np.eye(4), np.eye(1)
 #: the power plant's CARE solution

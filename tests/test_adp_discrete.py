@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
-
-from controllers.adp.basis import ADPError
-from controllers.adp.discrete import (
+from plantlab.controllers.adp.basis import ADPError
+from plantlab.controllers.adp.discrete import (
     ADPResult,
     dhp,
     gain_controller,
@@ -19,8 +18,8 @@ from controllers.adp.discrete import (
     q_learning,
     value_iteration,
 )
-from plants.linear import LinearPlant, power_plant
-from plants.rollout import rollout
+from plantlab.plants.linear import LinearPlant, power_plant
+from plantlab.plants.rollout import rollout
 
 
 def dare(a, b, q, r):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from experiments.cli import main
+from plantlab.cli import main
 
 
 def test_adp_mujoco_learns_the_lqr_gains(tmp_path):

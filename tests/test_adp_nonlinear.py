@@ -6,18 +6,17 @@ import numpy as np
 import pytest
 import scipy.linalg
 import torch
-
-from controllers.adp.basis import ADPError, quadratic_basis, symmetric_from_weights
-from controllers.adp.nonlinear import (
+from plantlab.controllers.adp.basis import ADPError, quadratic_basis, symmetric_from_weights
+from plantlab.controllers.adp.nonlinear import (
     abu_khalaf_policy_iteration,
     closed_loop_cost,
     hdp_actor_critic,
     policy_controller,
     polynomial_basis,
 )
-from plants.linear import POWER_PLANT_A, POWER_PLANT_B, power_plant
-from plants.nominal import ControlAffineModel
-from plants.rollout import rollout
+from plantlab.plants.linear import POWER_PLANT_A, POWER_PLANT_B, power_plant
+from plantlab.plants.nominal import ControlAffineModel
+from plantlab.plants.rollout import rollout
 
 #: V* = 0.5 x1^2 + x2^2 on the basis [x1^2, x1 x2, x2^2]
 V_STAR = np.array([0.5, 0.0, 1.0])

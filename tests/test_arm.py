@@ -5,9 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from plantlab.plants.arm import study_terms
 
-import plants
-from plants.arm import study_terms
+from plantlab import plants
 
 
 @pytest.mark.parametrize("overrides", [{}, {"link2_mass": 1.105, "link1_length": 0.4}])
@@ -53,9 +53,9 @@ def test_interaction_force_enters_as_minus_j_transpose_f():
 
 
 def test_pd_tracks_study_reference():
-    from controllers import make_controller
-    from controllers.registry import scenario
-    from plants.rollout import rollout
+    from plantlab.controllers import make_controller
+    from plantlab.controllers.registry import scenario
+    from plantlab.plants.rollout import rollout
 
     p = plants.make("arm")
     ref, x0 = scenario(p)

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from bench import enmpc as bench
-from controllers.clf import project_rows
-from controllers.enmpc import PENDULUM_X0, pendulum_enmpc
-from experiments.omni_enmpc import OMNI_TABLE4, omni_enmpc
-from plants.cartpole import CartPoleParams
+from plantlab.bench import enmpc as bench
+from plantlab.controllers.clf import project_rows
+from plantlab.controllers.enmpc import PENDULUM_X0, pendulum_enmpc
+from plantlab.experiments.omni_enmpc import OMNI_TABLE4, omni_enmpc
+from plantlab.plants.cartpole import CartPoleParams
 
 ca = pytest.importorskip("casadi")
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from plantlab.plants.cartpole import pendulum_model
 
-import plants
-from plants.cartpole import pendulum_model
+from plantlab import plants
 
 
 def _mujoco_qacc(p, x, u):
@@ -71,8 +71,8 @@ def test_frictionless_energy_drift_small():
 
 
 def test_lqr_balances_from_tilt():
-    from controllers import make_controller
-    from plants.rollout import rollout
+    from plantlab.controllers import make_controller
+    from plantlab.plants.rollout import rollout
 
     p = plants.make("cartpole")
     traj = rollout(p, make_controller("lqr", p), None, 8.0, [0.0, 0.2, 0.0, 0.0])
@@ -80,7 +80,7 @@ def test_lqr_balances_from_tilt():
 
 
 def test_rail_half_length_sets_the_slider_range():
-    from plants.errors import PlantError
+    from plantlab.plants.errors import PlantError
 
     default, long = plants.make("cartpole"), plants.make("cartpole", rail_half_length=50.0)
     np.testing.assert_allclose(default.model.jnt_range[0], [-5.0, 5.0])

@@ -6,9 +6,8 @@ import time
 
 import numpy as np
 import pytest
-
-from controllers.base import ControllerError
-from controllers.enmpc import (
+from plantlab.controllers.base import ControllerError
+from plantlab.controllers.enmpc import (
     ENMPC,
     PMNController,
     PrimbsRHC,
@@ -17,7 +16,7 @@ from controllers.enmpc import (
     pendulum_enmpc,
     pendulum_setting,
 )
-from controllers.population import Budget, CMAESOptimiser, GeneticOptimiser
+from plantlab.controllers.population import Budget, CMAESOptimiser, GeneticOptimiser
 
 X0 = np.array([-1.0, 2.0])
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from plantlab.identification import Dataset, IdentificationError
+from plantlab.identification.collect import CollectionSettings, collect
+from plantlab.identification.excitation import aprbs, burst_excitation, multisine
 
-import plants
-from identification import Dataset, IdentificationError
-from identification.collect import CollectionSettings, collect
-from identification.excitation import aprbs, burst_excitation, multisine
+from plantlab import plants
 
 
 def test_aprbs_levels_and_holds():
@@ -66,10 +66,10 @@ def test_collect_refuses_bad_requests():
 
 
 def test_loop_simulation_is_meaningful_where_free_run_is_not():
-    from identification.collect import loop_simulation
-    from identification.nnarx import Lags
-    from identification.training import fit_nnarx
-    from identification.validation import nrmse, simulate
+    from plantlab.identification.collect import loop_simulation
+    from plantlab.identification.nnarx import Lags
+    from plantlab.identification.training import fit_nnarx
+    from plantlab.identification.validation import nrmse, simulate
 
     train = collect(plants.make("pneumatic"), 1200, seed=0)
     val = collect(plants.make("pneumatic"), 1200, seed=1)

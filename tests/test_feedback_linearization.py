@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from plantlab.controllers.base import ControllerError
+from plantlab.controllers.feedback_linearization import (
+    HelicopterChains,
+    HelicopterFL,
+    OmniFL,
+    PendulumFL,
+)
+from plantlab.plants.cartpole import CartPoleParams, pendulum_model
+from plantlab.plants.rollout import rollout
 
-import plants
-from controllers.base import ControllerError
-from controllers.feedback_linearization import HelicopterChains, HelicopterFL, OmniFL, PendulumFL
-from plants.cartpole import CartPoleParams, pendulum_model
-from plants.rollout import rollout
+from plantlab import plants
 
 
 def test_pendulum_fl_imposes_the_linear_dynamics():

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-import plants
+from plantlab import plants
 
 
 def test_hover_equilibrium_holds_with_zero_attitude_input():
@@ -47,9 +47,9 @@ def test_disturbance_force_moves_the_body():
 
 
 def test_lqr_regulates_to_the_origin():
-    from controllers import make_controller
-    from controllers.registry import scenario
-    from plants.rollout import rollout
+    from plantlab.controllers import make_controller
+    from plantlab.controllers.registry import scenario
+    from plantlab.plants.rollout import rollout
 
     p = plants.make("helicopter")
     _, x0 = scenario(p)

@@ -6,10 +6,14 @@ import json
 
 import numpy as np
 import pytest
-
-from identification import Dataset, IdentificationError, Lags, NNARXModel, Scaling
-from identification.structure import best_hidden, hidden_sweep, lipschitz_orders, plot_sweep
-from identification.training import (
+from plantlab.identification import Dataset, IdentificationError, Lags, NNARXModel, Scaling
+from plantlab.identification.structure import (
+    best_hidden,
+    hidden_sweep,
+    lipschitz_orders,
+    plot_sweep,
+)
+from plantlab.identification.training import (
     criterion,
     fit_nnarx,
     marquardt_lambda,
@@ -18,7 +22,7 @@ from identification.training import (
     train_torch,
     weight_jacobian,
 )
-from identification.validation import (
+from plantlab.identification.validation import (
     correlation,
     correlation_tests,
     k_step,

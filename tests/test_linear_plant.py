@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 import scipy.integrate
 import scipy.linalg
-
-from controllers.linear import LQR
-from plants.errors import PlantError
-from plants.linear import LinearPlant, f16_short_period, power_plant
-from plants.rollout import rollout
+from plantlab.controllers.linear import LQR
+from plantlab.plants.errors import PlantError
+from plantlab.plants.linear import LinearPlant, f16_short_period, power_plant
+from plantlab.plants.rollout import rollout
 
 
 def test_zoh_matches_integrating_the_ode():

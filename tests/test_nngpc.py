@@ -8,12 +8,11 @@ import numpy as np
 import pytest
 import scipy.optimize
 import torch
-
-from bench.nngpc import pneumatic_like_model, simulate
-from controllers.base import ControllerError
-from controllers.nngpc import NNGPC, GPCCriterion
-from controllers.optim import LinearConstraints, minimize_bfgs, soft_line_search
-from identification.nnarx import Lags, NNARXModel, Scaling
+from plantlab.bench.nngpc import pneumatic_like_model, simulate
+from plantlab.controllers.base import ControllerError
+from plantlab.controllers.nngpc import NNGPC, GPCCriterion
+from plantlab.controllers.optim import LinearConstraints, minimize_bfgs, soft_line_search
+from plantlab.identification.nnarx import Lags, NNARXModel, Scaling
 
 CASES = [((4, 4, 1), (1, 10, 2)), ((2, 3, 2), (2, 7, 3)), ((3, 1, 1), (1, 5, 1)),
          ((1, 2, 3), (3, 6, 2)), ((0, 2, 1), (1, 4, 3)), ((2, 2, 1), (1, 1, 1))]

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from plants import PlantError, make
-from plants.omni import ALPHA, OmniRobot, printed_model
+from plantlab.plants import PlantError, make
+from plantlab.plants.omni import ALPHA, OmniRobot, printed_model
 
 SQ3 = np.sqrt(3.0)
 

@@ -6,9 +6,8 @@ import json
 
 import numpy as np
 import pytest
-
-from experiments import omni_enmpc
-from plants.omni import OmniRobot, printed_model
+from plantlab.experiments import omni_enmpc
+from plantlab.plants.omni import OmniRobot, printed_model
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from experiments.cli import main
+from plantlab.cli import main
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,8 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
-from plants import PlantError, make
-from plants.pneumatic import (
+from plantlab.plants import PlantError, make
+from plantlab.plants.pneumatic import (
     C1,
     C2,
     CRITICAL_RATIO,

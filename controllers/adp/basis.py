@@ -7,8 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-
-from controllers.base import ControllerError, as_matrix
+from plantlab.controllers.base import ControllerError, as_matrix
 
 
 class ADPError(ControllerError):

@@ -19,8 +19,7 @@ from typing import Any, Protocol
 
 import numpy as np
 import scipy.linalg
-
-from controllers.adp.basis import (
+from plantlab.controllers.adp.basis import (
     ADPError,
     IterateHistory,
     cost_weights,
@@ -29,7 +28,7 @@ from controllers.adp.basis import (
     symmetric_from_weights,
     symmetrise,
 )
-from controllers.base import as_matrix
+from plantlab.controllers.base import as_matrix
 
 
 @dataclasses.dataclass

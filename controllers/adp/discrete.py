@@ -28,8 +28,7 @@ from typing import Any, Literal
 
 import numpy as np
 import scipy.linalg
-
-from controllers.adp.basis import (
+from plantlab.controllers.adp.basis import (
     ADPError,
     IterateHistory,
     RecursiveLeastSquares,
@@ -41,7 +40,7 @@ from controllers.adp.basis import (
     symmetric_from_weights,
     weights_from_symmetric,
 )
-from controllers.base import Controller
+from plantlab.controllers.base import Controller
 
 #: ``step(x, u) -> x_next``: one sample of the plant from state ``x`` under input ``u``
 StepFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]

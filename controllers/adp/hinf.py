@@ -22,8 +22,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-
-from controllers.adp.basis import (
+from plantlab.controllers.adp.basis import (
     ADPError,
     IterateHistory,
     cost_weights,
@@ -33,7 +32,7 @@ from controllers.adp.basis import (
     symmetric_from_weights,
     symmetrise,
 )
-from controllers.base import as_matrix
+from plantlab.controllers.base import as_matrix
 
 
 @dataclasses.dataclass

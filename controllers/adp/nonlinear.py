@@ -24,10 +24,9 @@ from typing import Any
 
 import numpy as np
 import torch
-
-from controllers.adp.basis import ADPError, IterateHistory, as_adp_matrix, least_squares
-from controllers.base import Controller
-from plants.nominal import ControlAffineModel
+from plantlab.controllers.adp.basis import ADPError, IterateHistory, as_adp_matrix, least_squares
+from plantlab.controllers.base import Controller
+from plantlab.plants.nominal import ControlAffineModel
 
 StateCost = Callable[[np.ndarray], np.ndarray]
 

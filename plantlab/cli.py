@@ -15,15 +15,15 @@ from typing import Any
 
 import numpy as np
 
-import plants  # sets MUJOCO_GL before mujoco is imported anywhere
-from controllers import controller_names, make_controller
-from controllers.registry import scenario
-from experiments.output import staged_output
-from experiments.registry import ROBUSTNESS, experiment_names, run_experiment
-from plants.plotting import plot_response
-from plants.rollout import rollout
-from plants.trajectory import Trajectory, write_json
-from plants.video import write_video
+from plantlab import plants  # sets MUJOCO_GL before mujoco is imported anywhere
+from plantlab.controllers import controller_names, make_controller
+from plantlab.controllers.registry import scenario
+from plantlab.experiments.output import staged_output
+from plantlab.experiments.registry import ROBUSTNESS, experiment_names, run_experiment
+from plantlab.plants.plotting import plot_response
+from plantlab.plants.rollout import rollout
+from plantlab.plants.trajectory import Trajectory, write_json
+from plantlab.plants.video import write_video
 
 SUITES = ("plants", "identification", "nngpc", "adp", "enmpc")
 
@@ -113,8 +113,8 @@ def _trajectory_metrics(traj: Trajectory) -> dict[str, Any]:
 
 
 def cmd_identify(args: argparse.Namespace) -> None:
-    from experiments.identify import identify
-    from identification.nnarx import Lags
+    from plantlab.experiments.identify import identify
+    from plantlab.identification.nnarx import Lags
 
     lags = Lags.parse(args.lags)
     sweep = tuple(int(v) for v in args.sweep.split(",")) if args.sweep else ()
@@ -163,7 +163,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
-    from bench import run_suites
+    from plantlab.bench import run_suites
 
     unknown = sorted(set(args.plant or []) - set(plants.plant_names()))
     if unknown:
