@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
+
 from plantlab.bench.common import emit, row
 from plantlab.bench.common import parser as bench_parser
 from plantlab.controllers.adp.basis import value_kernel
@@ -36,9 +37,9 @@ from plantlab.controllers.adp.discrete import (
     q_learning,
     value_iteration,
 )
-from plantlab.plants.linear import POWER_PLANT_A as A
-from plantlab.plants.linear import POWER_PLANT_B as B
-from plantlab.plants.linear import zoh
+from plantlab.plants.integrators import zoh
+from plantlab.studies.adp import POWER_PLANT_A as A
+from plantlab.studies.adp import POWER_PLANT_B as B
 
 Q, R, TOL = np.eye(4), np.eye(1), 1e-6
 AD, BD = zoh(A, B, 0.1)

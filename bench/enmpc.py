@@ -5,9 +5,10 @@ optimisation instants (warm start ``theta_last``, state ``x``) along a paper-mod
 driven by the document's GA 50 x 50 (update, then ``theta`` held for 0.1 s of RK4 at 0.01 s
 under the controller's own GPMN law, :meth:`ENMPC.law`); 30 instants (3 s) per family:
 
-- ``pendulum_T1.5_k1``, ``pendulum_T1.5_k2``: SPEC §2 Ex. 1, :func:`pendulum_enmpc` with
+- ``pendulum_T1.5_k1``, ``pendulum_T1.5_k2``: SPEC §2 Ex. 1,
+  :func:`plantlab.studies.pendulum_enmpc.enmpc` with
   T = 1.5 s and guide order k = 1, 2 (3 and 6 parameters), from x0 = (-1, 2);
-- ``omni``: SPEC §2 Ex. 2, :func:`experiments.omni_enmpc.omni_enmpc` (T = 3 s, 21 parameters,
+- ``omni``: SPEC §2 Ex. 2, :func:`plantlab.studies.omni_enmpc.enmpc` (T = 3 s, 21 parameters,
   the ball ``|u| <= 20`` inside the projection), from Table 4's first initial state.
 
 At each instant every optimiser minimises the same criterion, ``ENMPC.horizon_cost``, from the
@@ -29,7 +30,7 @@ gap to the GA on the same instants, ``(J - J_GA) / |J_GA|``, mean and median (ne
 than the GA); for IPOPT also the solves that did not report success (``failures``), those that
 ended at the warm start (``at_warm_start``: the criterion is flat wherever the projection is
 active, e.g. around ``theta = 0``) and the mean iteration count. Closed-loop rows (pendulum,
-T = 1.5, k = 1, 2, from x0 = (-1, 2)): ``J = int l dt`` of :func:`closed_loop_cost` over 20 s
+T = 1.5, k = 1, 2, from x0 = (-1, 2)): ``J = int l dt`` of the paper-mode rollout over 20 s
 with the CMA-ES default (repeated with 5 seeds, as its wall-time budget makes each loop
 differ: median, best and worst) beside the GA 50 x 50, and the GA beside the document's
 Table 1.
@@ -45,24 +46,18 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
+
 from plantlab.bench.common import emit, row
 from plantlab.bench.common import parser as bench_parser
 from plantlab.controllers.clf import CLFProblem
-from plantlab.controllers.enmpc import (
-    ENMPC,
-    PENDULUM_BUDGET_MS,
-    PENDULUM_TABLE1,
-    PENDULUM_X0,
-    QuadraticStageCost,
-    closed_loop_cost,
-    pendulum_enmpc,
-    pendulum_setting,
-)
+from plantlab.controllers.enmpc import ENMPC, QuadraticStageCost
 from plantlab.controllers.guides import BernsteinGuide
 from plantlab.controllers.population import Budget, CMAESOptimiser, GeneticOptimiser, Optimiser
-from plantlab.experiments.omni_enmpc import BUDGET_MS, OMNI_TABLE4, omni_enmpc
 from plantlab.plants.cartpole import CartPoleParams
 from plantlab.plants.nominal import ControlAffineModel
+from plantlab.plants.rollout import rollout
+from plantlab.studies import omni_enmpc as omni
+from plantlab.studies import pendulum_enmpc as pendulum
 
 T_PENDULUM = 1.5
 INSTANTS, QUICK_INSTANTS = 30, 5
@@ -115,27 +110,30 @@ def closed_loop_instants(controller: ENMPC, x0: np.ndarray, count: int) -> list[
         out.append(Instant(theta, x.copy(), controller.last["opt_ms"],
                            controller.last["predicted_cost"]))
         for _ in range(HOLD_STEPS):
-            x = controller.model.rk4(x, controller.law(x), HOLD_H)
+            x = controller.model.step(x, controller.law(x), HOLD_H)
     return out
 
 
 def pendulum_family(order: int, count: int) -> Family:
-    """SPEC §2 Ex. 1 at T = 1.5 s, guide order ``order``, from ``PENDULUM_X0[0]``."""
-    driver = pendulum_enmpc(T_PENDULUM, order, GeneticOptimiser())
-    instants = closed_loop_instants(driver, np.array(PENDULUM_X0[0]), count)
-    return Family(
-        f"pendulum_T{T_PENDULUM}_k{order}", pendulum_enmpc(T_PENDULUM, order), instants,
-        ("target", TARGET_MS), pendulum_dynamics_sx(CartPoleParams()),
-    )
+    """SPEC §2 Ex. 1 at T = 1.5 s, guide order ``order``, from the first Table 1 state; the
+    scoring controller's CMA-ES under its real-time budget."""
+    driver = pendulum.enmpc(T_PENDULUM, order, GeneticOptimiser())
+    instants = closed_loop_instants(driver, np.array(pendulum.X0[0]), count)
+    scorer = pendulum.enmpc(T_PENDULUM, order,
+                            budget=pendulum.cma_budget(T_PENDULUM, order,
+                                                       pendulum.CMA_BUDGET_MS))
+    return Family(f"pendulum_T{T_PENDULUM}_k{order}", scorer, instants,
+                  ("target", TARGET_MS), pendulum_dynamics_sx(CartPoleParams()))
 
 
 def omni_family(count: int) -> Family:
-    """SPEC §2 Ex. 2 (:func:`omni_enmpc`) from Table 4's first initial state."""
-    driver = omni_enmpc()
+    """SPEC §2 Ex. 2 (the study's ENMPC) from Table 4's first initial state; the scoring
+    controller's CMA-ES under its real-time budget."""
+    driver = omni.enmpc()
     driver.optimiser, driver.budget = GeneticOptimiser(), None
-    instants = closed_loop_instants(driver, np.array(OMNI_TABLE4[0][0], float), count)
-    scorer = omni_enmpc()
-    return Family("omni", scorer, instants, ("budget", BUDGET_MS),
+    instants = closed_loop_instants(driver, np.array(omni.TABLE4[0][0], float), count)
+    scorer = omni.enmpc(budget=omni.cma_budget(omni.CMA_BUDGET_MS))
+    return Family("omni", scorer, instants, ("budget", omni.CMA_BUDGET_MS),
                   omni_dynamics_sx(scorer.model))
 
 
@@ -417,21 +415,24 @@ def closed_loop_rows(order: int, t_final: float, repeats: int) -> list[dict[str,
     0, 1, ...: rows for the median, best and worst ``J`` (the GA is seeded and
     deterministic).
     """
-    cost = pendulum_setting(order).stage_cost
-    x0 = np.array(PENDULUM_X0[0])
+    x0 = np.array(pendulum.X0[0])
     name = f"enmpc/pendulum_T{T_PENDULUM}_k{order}"
-    ga = closed_loop_cost(pendulum_enmpc(T_PENDULUM, order, GeneticOptimiser()), x0, cost,
-                          t_final=t_final).cost
-    budget = Budget(evaluations=10**6, ms=PENDULUM_BUDGET_MS)
-    cma = np.array([closed_loop_cost(pendulum_enmpc(T_PENDULUM, order, CMAESOptimiser(seed=s),
-                                                    budget=budget), x0, cost,
-                                     t_final=t_final).cost for s in range(repeats)])
+
+    def closed_loop(controller: ENMPC) -> float:
+        traj = rollout(pendulum.paper_plant(), controller, None, t_final, x0,
+                       stop=pendulum.converged)
+        return pendulum.cost(traj)
+
+    ga = closed_loop(pendulum.enmpc(T_PENDULUM, order, GeneticOptimiser()))
+    budget = pendulum.cma_budget(T_PENDULUM, order, pendulum.CMA_BUDGET_MS)
+    cma = np.array([closed_loop(pendulum.enmpc(T_PENDULUM, order, CMAESOptimiser(seed=s),
+                                               budget=budget)) for s in range(repeats)])
     label = f"closed_loop_J{t_final:g}s"
     rows = [row(f"{name}/cma_es/{label}_{stat}", float(fn(cma)), "J", "ga_50x50", ga)
             for stat, fn in (("median", np.median), ("best", np.min), ("worst", np.max))]
     if t_final >= T_FINAL:
         rows.append(row(f"{name}/ga_50x50/{label}", ga, "J", "document",
-                        PENDULUM_TABLE1[(T_PENDULUM, 0, order)]))
+                        pendulum.TABLE1[(T_PENDULUM, 0, order)]))
     return rows
 
 

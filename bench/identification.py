@@ -30,14 +30,14 @@ from typing import Any
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+
+from plantlab import plants  # noqa: E402
 from plantlab.bench.common import emit, row  # noqa: E402
 from plantlab.bench.common import parser as bench_parser
 from plantlab.identification.collect import collect  # noqa: E402
 from plantlab.identification.dataset import Dataset  # noqa: E402
 from plantlab.identification.nnarx import Lags, NNARXModel, Scaling  # noqa: E402
 from plantlab.identification.training import TrainingResult, train_lm, train_torch  # noqa: E402
-
-from plantlab import plants  # noqa: E402
 
 LAGS, HIDDEN, SAMPLES = Lags(4, 4, 1), 12, 3000
 

@@ -23,7 +23,7 @@ rows compare ours with each peer and with the targets (median <= 0.5 ms, p99 <= 
 gap <= 1e-6).
 
 The default model is NNARX(4,4,1) with 12 units identified on the MuJoCo pneumatic servo
-(:func:`experiments.identify.collect_and_fit`, one LM restart; ``--model`` loads a model
+(:func:`plantlab.identification.pipeline.collect_and_fit`, one LM restart; ``--model`` loads a model
 file). ``--synthetic`` uses a seeded synthetic NNARX(4,4,1) with 12 tanh units and a
 pneumatic-like scaling (y_std 0.1 m, u_std 2 V): 8 units carry an orthogonally mixed
 integrating ARX (poles 0.995, 0.6, +/-0.67j; mildly saturating), 4 units are random.
@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 import scipy.optimize
+
 from plantlab.bench.common import parser as bench_parser
 from plantlab.bench.common import row
 from plantlab.controllers.nngpc import NNGPC, GPCCriterion
@@ -73,7 +74,7 @@ def pneumatic_like_model(seed: int = 0, hidden: int = 12, alpha: float = 0.25) -
 
 def identified_model(seed: int = 0) -> NNARXModel:
     """NNARX(4,4,1), 12 units, identified on the MuJoCo pneumatic servo (one LM restart)."""
-    from plantlab.experiments.identify import collect_and_fit
+    from plantlab.identification.pipeline import collect_and_fit
 
     return collect_and_fit("pneumatic", restarts=1, seed=seed).model
 

@@ -20,24 +20,22 @@ The ratio column is value / peer value: >= 1 means a target is met.
 
 from __future__ import annotations
 
-import os
+import functools
 import time
 from collections.abc import Callable
 from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco
+import numpy as np
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from plantlab.bench.common import emit, row  # noqa: E402
+from plantlab import plants
+from plantlab.bench.common import emit, row
 from plantlab.bench.common import parser as bench_parser
-from plantlab.controllers import make_controller  # noqa: E402
-from plantlab.controllers.registry import BASELINES, scenario  # noqa: E402
-from plantlab.plants.batch import closed_loop_batch, open_loop_batch  # noqa: E402
-from plantlab.plants.rollout import rollout  # noqa: E402
-from plantlab.plants.video import render_rate  # noqa: E402
-
-from plantlab import plants  # noqa: E402
+from plantlab.controllers import make_controller
+from plantlab.plants.batch import closed_loop_batch, open_loop_batch
+from plantlab.plants.rollout import Scenario
+from plantlab.plants.video import render_rate
+from plantlab.studies import scenario
 
 RTF_TARGET = {"omni": 10.0}
 
@@ -63,6 +61,13 @@ def _best_pair(one: Callable[[], Any], two: Callable[[], Any], repeats: int) -> 
     return min(times[0]), min(times[1])
 
 
+def baseline_setup(name: str) -> tuple[plants.Plant, Any, Scenario]:
+    """The plant ``name``, its baseline controller and its default scenario."""
+    plant = plants.make(name)
+    task = scenario(plant)
+    return plant, make_controller("baseline", plant, task.reference), task
+
+
 def bench_plant(name: str, quick: bool) -> list[dict[str, Any]]:
     """All rows for one plant."""
     repeats = 2 if quick else 3
@@ -86,14 +91,13 @@ def bench_plant(name: str, quick: bool) -> list[dict[str, Any]]:
     rows.append(row(f"{name}/steps_per_s", substeps / _best(wrapped, repeats), "steps/s",
                      "bare mj_step loop", substeps / _best(bare, repeats)))
 
-    controller = make_controller("baseline", plant)
-    reference, x0 = scenario(plant)
+    plant, controller, task = baseline_setup(name)
     duration = 2.0 if quick else 10.0
-    wall = _best(lambda: rollout(plant, controller, reference, duration, x0), repeats)
-    rows.append(row(f"{name}/realtime_factor[{BASELINES[name]}]", duration / wall, "x",
+    wall = _best(lambda: task.run(plant, controller, duration=duration), repeats)
+    rows.append(row(f"{name}/realtime_factor[{plant.baseline}]", duration / wall, "x",
                      "target", RTF_TARGET.get(name, 50.0)))
 
-    plant.reset(x0)
+    plant.reset(task.x0)
     frames = 30 if quick else 100
     small = render_rate(plant, 320, 240, frames)
     rows.append(row(f"{name}/render_fps_320x240", small, "frames/s", "target", 200.0))
@@ -118,12 +122,13 @@ def _batchrow(name: str, plant: plants.Plant, quick: bool) -> dict[str, Any]:
                               2 if quick else 7)
         label = "mujoco.rollout"
     else:
-        _, x_default = scenario(plant)
-        x0s = [x_default] * (4 if quick else 16)
+        task = scenario(plant)
+        x0s = [plant.default_state() if task.x0 is None else task.x0] * (4 if quick else 16)
         duration = 4.0 if quick else 20.0
+        setup = functools.partial(baseline_setup, name)
 
         def run(workers: int) -> Callable[[], Any]:
-            return lambda: closed_loop_batch(name, "baseline", x0s, duration, workers=workers,
+            return lambda: closed_loop_batch(setup, x0s, duration, workers=workers,
                                              progress=False)
 
         one, two = _best_pair(run(1), run(2), 1 if quick else 2)

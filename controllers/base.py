@@ -6,17 +6,23 @@ outputs), the reference ``r`` (same shape as ``y``) and what it was given at
 construction (gains, the plant's declared model or a linearisation); it never reads
 ``MjData``. After each :meth:`Controller.compute` the scalar statistics of that step
 (solve time, iterations, ...) are in :attr:`Controller.stats`.
+
+A controller is built for a plant by :meth:`Controller.from_plant` (what
+``make_controller`` and a ``--controller package.module:Class`` plugin spec call).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
 
+from plantlab.errors import PlantlabError
 
-class ControllerError(ValueError):
+
+class ControllerError(PlantlabError):
     """Bad controller configuration (wrong shapes, bad gains, unknown name)."""
 
 
@@ -27,6 +33,29 @@ class Controller:
 
     def __init__(self) -> None:
         self.stats: dict[str, float] = {}
+
+    @classmethod
+    def from_plant(cls, plant: Any, reference: Any = None, **params: Any) -> Controller:
+        """This law for ``plant`` (override; the default passes ``params`` to the
+        constructor).
+
+        Parameters
+        ----------
+        plant : SampledPlant
+            The plant the controller will drive: sample time, signals, limits, model.
+        reference : callable, optional
+            The scenario's reference ``r(t)`` (a tracking law may need more of it than
+            its values, e.g. a :class:`plantlab.plants.references.JointTrajectory`'s
+            acceleration); laws that do not need it ignore it.
+        **params
+            The law's parameters (gains, weights, ...).
+        """
+        return cls(**params)
+
+    def state_feedback(self) -> Callable[[np.ndarray], np.ndarray] | None:
+        """The law as a function of the plant's measured outputs, for a plant that
+        evaluates it continuously between samples; ``None`` (default) if there is none."""
+        return None
 
     def reset(self) -> None:
         """Forget internal state (integrators, warm starts, adaptive weights)."""

@@ -96,9 +96,11 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
 from plantlab.controllers.base import Controller, ControllerError, as_vector
-from plantlab.controllers.references import JointTrajectory
+from plantlab.controllers.computed_torque import joint_trajectory
 from plantlab.plants.base import Plant
+from plantlab.plants.references import JointTrajectory
 from plantlab.plants.rigid_body import RigidBodyModel
 
 #: Moore-Penrose guard radius on ``|z2|`` (rad/s)
@@ -292,10 +294,11 @@ class BLFModelBased(_BarrierController):
         self.force = force
 
     @classmethod
-    def from_plant(cls, plant: Plant, trajectory: JointTrajectory | None = None,
-                   force: Force | None = None, **gains: Any) -> BLFModelBased:
-        """Build for a joint-space plant with a ``rigid_body`` model (the study's defaults)."""
-        return cls(plant.rigid_body, plant.dt, trajectory or JointTrajectory.study(),
+    def from_plant(cls, plant: Plant, reference: Any = None, force: Force | None = None,
+                   **gains: Any) -> BLFModelBased:
+        """Build for a joint-space plant with a ``rigid_body`` model tracking the
+        reference trajectory (the study's gains by default)."""
+        return cls(plant.rigid_body, plant.dt, joint_trajectory(reference, cls.name),
                    force=force, **gains)
 
     def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -385,11 +388,12 @@ class BLFAdaptiveNN(_BarrierController):
         self.reset()
 
     @classmethod
-    def from_plant(cls, plant: Plant, trajectory: JointTrajectory | None = None,
-                   use_inertia: bool = False, **gains: Any) -> BLFAdaptiveNN:
-        """Build for a joint-space plant; ``use_inertia`` lends it ``plant.rigid_body``'s M."""
+    def from_plant(cls, plant: Plant, reference: Any = None, use_inertia: bool = False,
+                   **gains: Any) -> BLFAdaptiveNN:
+        """Build for a joint-space plant tracking the reference trajectory;
+        ``use_inertia`` lends it ``plant.rigid_body``'s M."""
         inertia = plant.rigid_body.mass_matrix if use_inertia else None
-        return cls(plant.dt, trajectory or JointTrajectory.study(), inertia=inertia, **gains)
+        return cls(plant.dt, joint_trajectory(reference, cls.name), inertia=inertia, **gains)
 
     def reset(self) -> None:
         self.state = np.zeros(self.centres.shape[0] * self.n)

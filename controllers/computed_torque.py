@@ -14,9 +14,10 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
+
 from plantlab.controllers.base import Controller, ControllerError, as_matrix
-from plantlab.controllers.references import JointTrajectory
 from plantlab.plants.base import Plant
+from plantlab.plants.references import JointTrajectory
 from plantlab.plants.rigid_body import RigidBodyModel
 
 TimeSignal = Callable[[float], np.ndarray]
@@ -24,12 +25,6 @@ TimeSignal = Callable[[float], np.ndarray]
 #: computed torque's default error dynamics: a double pole at -10 rad/s
 #: (``e'' + 20 e' + 100 e = 0``, critically damped, natural frequency 10 rad/s)
 CT_NATURAL_FREQUENCY = 10.0
-#: PD gains for the rehabilitation arm (joint 1, joint 2), N m/rad and N m s/rad (those of
-#: ``controllers.registry.PID_GAINS["arm"]``). On the 30 s study task with the
-#: interaction force the PD's RMS torque is within 5% of computed torque's (the effort
-#: is mostly gravity); ``Kd2 dt / min eig M`` stays well inside the 5 ms sample's limit.
-ARM_PD_KP = (100.0, 30.0)
-ARM_PD_KD = (10.0, 2.0)
 
 
 def gain_matrix(value: Any, n: int, what: str, definite: bool = True) -> np.ndarray:
@@ -51,9 +46,25 @@ def gain_matrix(value: Any, n: int, what: str, definite: bool = True) -> np.ndar
     return mat
 
 
-def trajectory_acceleration(trajectory: JointTrajectory | None) -> TimeSignal | None:
-    """``trajectory.acceleration`` or ``None`` (no acceleration feedforward)."""
-    return None if trajectory is None else trajectory.acceleration
+def trajectory_acceleration(reference: Any) -> TimeSignal | None:
+    """The reference's ``qd''(t)`` where it has one (a :class:`JointTrajectory`), else
+    ``None`` (no acceleration feedforward)."""
+    return getattr(reference, "acceleration", None)
+
+
+def joint_trajectory(reference: Any, law: str) -> JointTrajectory:
+    """``reference`` if it is a joint trajectory (``qd``, ``qd'``, ``qd''``).
+
+    Raises
+    ------
+    ControllerError
+        Otherwise: the law needs the desired trajectory, not only its values.
+    """
+    if not all(callable(getattr(reference, a, None))
+               for a in ("position", "velocity", "acceleration")):
+        raise ControllerError(f"{law} tracks a joint trajectory: give a reference with "
+                              "position, velocity and acceleration (a JointTrajectory)")
+    return reference
 
 
 class TrackingErrors(NamedTuple):
@@ -153,14 +164,13 @@ class ComputedTorque(JointTracking):
         self.force = force
 
     @classmethod
-    def from_plant(cls, plant: Plant, trajectory: JointTrajectory | None = None,
-                   **kwargs: Any) -> ComputedTorque:
-        """Computed torque on ``plant.rigid_body`` with ``trajectory``'s acceleration."""
+    def from_plant(cls, plant: Plant, reference: Any = None, **kwargs: Any) -> ComputedTorque:
+        """Computed torque on ``plant.rigid_body`` with the reference's acceleration."""
         cls._joints(plant)
         model = getattr(plant, "rigid_body", None)
         if model is None:
             raise ControllerError(f"{plant.name} has no rigid-body model for computed torque")
-        return cls(model, acceleration=trajectory_acceleration(trajectory), **kwargs)
+        return cls(model, acceleration=trajectory_acceleration(reference), **kwargs)
 
     def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
         s = self._errors(t, y, r)
@@ -201,9 +211,17 @@ class JointPD(JointTracking):
         self.gravity = gravity
 
     @classmethod
-    def from_plant(cls, plant: Plant, kp: Any = ARM_PD_KP, kd: Any = ARM_PD_KD,
+    def from_plant(cls, plant: Plant, reference: Any = None, kp: Any = None, kd: Any = None,
                    gravity_compensation: bool = False) -> JointPD:
-        """PD for ``plant`` (default: the rehabilitation arm's gains)."""
+        """PD for a joint-space ``plant`` (gains: the plant's declared ``pd`` defaults).
+
+        Raises
+        ------
+        ControllerError
+            Without gains.
+        """
+        if kp is None or kd is None:
+            raise ControllerError(f"no PD gains for {plant.name}; pass kp and kd")
         n = cls._joints(plant)
         return cls(n, kp, kd, plant.rigid_body if gravity_compensation else None)
 

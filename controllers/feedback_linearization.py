@@ -14,9 +14,11 @@ gains are documented in the class; they are the document's comparison baselines.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
 from plantlab.controllers.base import Controller, ControllerError, as_vector
 from plantlab.plants.nominal import ControlAffineModel
 
@@ -29,15 +31,22 @@ def _check_gains(gains: Any, n: int, what: str) -> np.ndarray:
 
 
 class _ModelFL(Controller):
-    """Shared: the measured plant state mapped to the nominal model's state."""
+    """Shared: the model's states read from the measurement and the reference by name
+    (``outputs``: the plant's output names; default: they are the model state)."""
 
-    def __init__(self, model: ControlAffineModel) -> None:
+    def __init__(self, model: ControlAffineModel, outputs: Sequence[str] | None = None
+                 ) -> None:
         super().__init__()
         self.model = model
+        self._select = None if outputs is None else model.output_index(outputs)
+
+    def _model_state(self, y: np.ndarray) -> np.ndarray:
+        y = np.asarray(y, float)
+        return y if self._select is None else y[self._select]
 
     def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
-        x = np.asarray(self.model.from_plant_state(y), float)
-        return self.law(x - np.asarray(self.model.from_plant_state(r), float), x)
+        x = self._model_state(y)
+        return self.law(x - self._model_state(r), x)
 
     def law(self, error: np.ndarray, x: np.ndarray) -> np.ndarray:
         raise NotImplementedError
@@ -48,8 +57,9 @@ class PendulumFL(_ModelFL):
 
     name = "fl-pendulum"
 
-    def __init__(self, model: ControlAffineModel, gains: Any = (9.0, 6.0)) -> None:
-        super().__init__(model)
+    def __init__(self, model: ControlAffineModel, gains: Any = (9.0, 6.0),
+                 outputs: Sequence[str] | None = None) -> None:
+        super().__init__(model, outputs)
         self.gains = _check_gains(gains, 2, "PendulumFL")
 
     def law(self, error: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -68,8 +78,9 @@ class OmniFL(_ModelFL):
     name = "fl-omni"
     velocity_rows = (1, 3, 5)
 
-    def __init__(self, model: ControlAffineModel, kp: float = 1.0, kd: float = 2.0) -> None:
-        super().__init__(model)
+    def __init__(self, model: ControlAffineModel, kp: float = 1.0, kd: float = 2.0,
+                 outputs: Sequence[str] | None = None) -> None:
+        super().__init__(model, outputs)
         self.kp, self.kd = _check_gains([kp, kd], 2, "OmniFL")
 
     def law(self, error: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -179,12 +190,12 @@ class HelicopterChains:
         return out
 
     def model(self) -> ControlAffineModel:
-        """``z' = A z + B v`` (two integrator chains); ``from_plant_state`` is :meth:`z`."""
+        """``z' = A z + B v`` (two integrator chains in the coordinates :meth:`z`)."""
         a, b = np.kron(np.eye(2), CHAIN_A), np.kron(np.eye(2), CHAIN_B)
         return ControlAffineModel(
             lambda z: z @ a.T, lambda z: np.broadcast_to(b, np.shape(z)[:-1] + b.shape),
             ("x", "x_rate", "x_acc", "x_jerk", "y", "y_rate", "y_acc", "y_jerk"),
-            ("x_snap", "y_snap"), from_plant_state=self.z,
+            ("x_snap", "y_snap"),
             description="helicopter hover model in feedback-linearising coordinates",
         )
 
@@ -193,7 +204,7 @@ class HelicopterFL(Controller):
     """Dynamic inversion of the 4th-order position chains, torques ``I alpha``.
 
     ``alpha = D^-1 (v - a) - d_hat`` (see :class:`HelicopterChains`) with the virtual
-    input ``v`` from ``inner`` (a controller on the plant's state whose output is
+    input ``v`` from ``inner`` (a controller on the chain coordinates whose output is
     ``v``, e.g. an ENMPC on :meth:`HelicopterChains.model`) or, by default, the linear
     law ``v = -K z`` per axis (default gains: all four poles at -2). ``d_hat`` is a
     time-delay estimate of the attitude-acceleration disturbance,
@@ -212,8 +223,9 @@ class HelicopterFL(Controller):
     gains : array_like
         ``K`` of the default linear law.
     inner : Controller, optional
-        Virtual-input law ``v = inner.compute(t, y, r)`` (it receives the reference; an
-        :class:`controllers.enmpc.ENMPC` on the chain model regulates to the origin).
+        Virtual-input law ``v = inner.compute(t, z, 0)`` on the chain coordinates
+        ``z = chains.z(y)`` (e.g. an :class:`plantlab.controllers.enmpc.ENMPC` on
+        :meth:`HelicopterChains.model`, regulating to the origin).
     estimate_dt : float, optional
         Sample time of the disturbance estimate (``None``: no estimate).
     torque_limit : array_like, optional
@@ -247,7 +259,7 @@ class HelicopterFL(Controller):
     def virtual_input(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
         """``v``: from ``inner``, or ``-K z`` with the position and rate errors to ``r``."""
         if self.inner is not None:
-            v = self.inner.compute(t, y, r)
+            v = self.inner.compute(t, self.chains.z(y), np.zeros(8))
             self.stats.update({f"inner_{k}": val for k, val in self.inner.stats.items()})
             return v
         z = self.chains.z(y)

@@ -6,6 +6,7 @@ import itertools
 from math import factorial
 
 import numpy as np
+
 from plantlab.controllers.base import ControllerError
 
 
@@ -68,6 +69,8 @@ class BernsteinGuide:
         self.exponents = np.array(exps, dtype=int).reshape(len(exps), n_states)
         rest = order - self.exponents.sum(axis=1)
         self._rest = rest
+        # order 1: each term is one coordinate of z = [x, 1 - sum(x)]
+        self._linear_index = np.where(rest == 1, n_states, np.argmax(self.exponents, axis=1))
         self.coefficients = np.array(
             [factorial(order) / (np.prod([factorial(int(v)) for v in e]) * factorial(int(c)))
              for e, c in zip(self.exponents, rest, strict=True)]
@@ -93,13 +96,24 @@ class BernsteinGuide:
         return out
 
     def basis(self, x: np.ndarray) -> np.ndarray:
-        """Basis values, shape ``(..., n_terms)`` for ``x`` of shape ``(..., n)``."""
+        """Basis values, shape ``(..., n_terms)`` for ``x`` of shape ``(..., n)``.
+
+        Built from tables of the powers of ``z = [x, 1 - sum x]`` (a few multiplications
+        per term, the hot path of the ENMPC's batched predictions).
+        """
         x = np.asarray(x, dtype=float)
         if x.shape[-1] != self.n_states:
             raise ControllerError(f"x must end in {self.n_states} states, got shape {x.shape}")
-        rest = 1.0 - x.sum(axis=-1, keepdims=True)
-        powers = np.prod(x[..., None, :] ** self.exponents, axis=-1)
-        return self.coefficients * powers * rest**self._rest
+        z = np.concatenate([x, 1.0 - x.sum(axis=-1, keepdims=True)], axis=-1)
+        if self.order == 1:
+            return self.coefficients * z[..., self._linear_index]
+        rows = z.reshape(-1, self.n_states + 1)
+        powers = np.ones((self.order + 1,) + rows.shape)
+        for j in range(1, self.order + 1):
+            powers[j] = powers[j - 1] * rows
+        cols = np.arange(self.n_states)
+        terms = powers[self.exponents, :, cols].prod(axis=1) * powers[self._rest, :, -1]
+        return (self.coefficients * terms.T).reshape(x.shape[:-1] + (self.n_terms,))
 
     def _theta(self, theta: np.ndarray) -> np.ndarray:
         theta = np.asarray(theta, dtype=float)
@@ -110,8 +124,9 @@ class BernsteinGuide:
         return theta.reshape(*theta.shape[:-1], self.m_inputs, self.n_terms)
 
     def __call__(self, x: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        """Guide value ``xi(x, theta)``, shape ``(..., m)`` for ``x`` of shape ``(..., n)``."""
-        return np.einsum("mt,...t->...m", self._theta(theta), self.basis(x))
+        """Guide value ``xi(x, theta)``, shape ``(..., m)`` for ``x`` of shape ``(..., n)``
+        and ``theta`` of shape ``(n_params,)`` or, row-paired with ``x``, ``(..., n_params)``."""
+        return np.einsum("...mt,...t->...m", self._theta(theta), self.basis(x))
 
     def batch(self, x: np.ndarray, thetas: np.ndarray) -> np.ndarray:
         """Guide values at one state for a batch of parameters ``(B, n_params)``: ``(B, m)``."""

@@ -1,16 +1,16 @@
-"""Linear baseline controllers: PID and discrete LQR, and plant linearisation."""
+"""Linear baseline controllers: PID and discrete LQR (on the plant's linearisation)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from typing import Any
 
-import mujoco
 import numpy as np
 import scipy.linalg
+
 from plantlab.controllers.base import Controller, ControllerError, as_matrix, as_vector
-from plantlab.plants.base import Plant
-from plantlab.plants.linear import zoh
+from plantlab.plants.base import SampledPlant
+from plantlab.plants.integrators import zoh
 from plantlab.plants.nominal import ControlAffineModel
 
 
@@ -55,6 +55,23 @@ class PID(Controller):
         self.u_min = np.broadcast_to(np.asarray(u_min, float), (n,))
         self.u_max = np.broadcast_to(np.asarray(u_max, float), (n,))
         self.reset()
+
+    @classmethod
+    def from_plant(cls, plant: SampledPlant, reference: Any = None, kp: Any = None,
+                   error_index: Sequence[int] | None = None, **gains: Any) -> PID:
+        """PID at the plant's sample time, anti-windup against its input limits; errors
+        on ``error_index`` (default: the first ``nu`` outputs).
+
+        Raises
+        ------
+        ControllerError
+            Without ``kp`` (the plant declares no PID gains).
+        """
+        if kp is None:
+            raise ControllerError(f"no PID gains for {plant.name}; pass kp (and ki, kd)")
+        index = tuple(range(plant.nu)) if error_index is None else tuple(error_index)
+        return cls(plant.dt, kp, error_index=index, u_min=plant.u_min, u_max=plant.u_max,
+                   **gains)
 
     def reset(self) -> None:
         self._integral = np.zeros(len(self.error_index))
@@ -108,9 +125,24 @@ class LQR(Controller):
         self.u_eq = as_vector(u_eq, m, "u_eq")
 
     @classmethod
-    def from_plant(cls, plant: Plant, x_eq: Any, u_eq: Any, q: Any, r: Any) -> LQR:
-        """LQR on ``linearize_plant(plant, x_eq, u_eq)``."""
-        a, b = linearize_plant(plant, x_eq, u_eq)
+    def from_plant(cls, plant: SampledPlant, reference: Any = None, q: Any = None,
+                   r: Any = None, x_eq: Any = None, u_eq: Any = None) -> LQR:
+        """LQR on ``plant.linearize(x_eq, u_eq)`` (default: the plant's default state and
+        zero input; ``Q = I``, ``R = I`` unless given, a vector being a diagonal).
+
+        Raises
+        ------
+        ControllerError
+            If the plant does not measure its full state.
+        """
+        if tuple(plant.output_signal.names) != tuple(plant.state_signal.names):
+            raise ControllerError(f"LQR needs the full state measured; {plant.name} measures "
+                                  f"{', '.join(plant.output_signal.names)}")
+        x_eq = plant.default_state() if x_eq is None else np.asarray(x_eq, float)
+        u_eq = np.zeros(plant.nu) if u_eq is None else np.asarray(u_eq, float)
+        a, b = plant.linearize(x_eq, u_eq)
+        q = np.ones(plant.nx) if q is None else q
+        r = np.ones(plant.nu) if r is None else r
         return cls(a, b, q, r, u_eq)
 
     @classmethod
@@ -130,36 +162,3 @@ class LQR(Controller):
 
     def describe(self) -> dict[str, Any]:
         return {"controller": self.name, "K": self.k.tolist(), "u_eq": self.u_eq.tolist()}
-
-
-def linearize_plant(
-    plant: Plant, x_eq: Any, u_eq: Any, eps: float = 1e-6
-) -> tuple[np.ndarray, np.ndarray]:
-    """Sample-time Jacobians ``(A, B)`` of the plant's declared state at ``(x_eq, u_eq)``.
-
-    Uses ``mujoco.mjd_transitionFD`` for one physics step and chains it over the
-    ``substeps`` of a sample (input held). The declared state must be the plant's
-    ``[qpos, qvel]`` in some order (``plant.state()`` is used to find the permutation);
-    plants with other states (pneumatic pressures, omni-wheel rollers) should use
-    :meth:`LQR.from_model` on their nominal model instead.
-    """
-    model, data = plant.model, plant.data
-    select = plant.physics_selection()
-    if (select is None or model.na or model.nq != model.nv or select.shape[0] != select.shape[1]
-            or not np.array_equal(np.sort(select, axis=1)[:, -1], np.ones(plant.nx))):
-        raise ControllerError(
-            f"{plant.name}: declared state is not [qpos, qvel]; linearise its nominal model"
-        )
-    perm = np.argmax(select, axis=1)
-    plant.set_state(x_eq)
-    plant._apply_input(np.asarray(u_eq, float))
-    nv = model.nv
-    a1 = np.zeros((2 * nv, 2 * nv))
-    b1 = np.zeros((2 * nv, model.nu))
-    mujoco.mjd_transitionFD(model, data, eps, True, a1, b1, None, None)
-    a, b = np.eye(2 * nv), np.zeros((2 * nv, model.nu))
-    for _ in range(plant.substeps):
-        a, b = a1 @ a, a1 @ b + b1
-    ids = plant._actuator_ids
-    # tangent order [qpos, qvel] -> declared order
-    return a[np.ix_(perm, perm)], b[perm][:, ids]

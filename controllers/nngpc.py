@@ -47,11 +47,12 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from scipy.linalg.blas import dtbsv
+
 from plantlab.controllers.base import Controller, ControllerError
 from plantlab.controllers.optim import LinearConstraints, OptimResult, minimize_bfgs
 from plantlab.identification.errors import IdentificationError
 from plantlab.identification.nnarx import Lags, NNARXModel
-from scipy.linalg.blas import dtbsv
 
 Preview = Callable[[float], np.ndarray]
 
@@ -341,6 +342,32 @@ class NNGPC(Controller):
         self._n_u = max(1, d + m - 1)
         self._linear = self._constraint_matrix()
         self.reset()
+
+    @classmethod
+    def from_plant(cls, plant: Any, reference: Any = None, model: str | None = None,
+                   **params: Any) -> NNGPC:
+        """NNGPC for ``plant`` on the NNARX model file ``model`` (from ``plantlab
+        identify``), input limits the plant's; integer settings may come as floats.
+
+        Raises
+        ------
+        ControllerError
+            Without a model, or a model identified on another plant or sample time.
+        """
+        if model is None:
+            raise ControllerError("nngpc needs model=PATH.npz (an NNARX model from plantlab "
+                                  "identify)")
+        try:
+            nnarx = NNARXModel.load(model)
+            nnarx.check_compatible(plant=plant.name, dt=plant.dt)
+        except IdentificationError as exc:
+            raise ControllerError(str(exc)) from exc
+        params.setdefault("u_min", float(plant.u_min[0]))
+        params.setdefault("u_max", float(plant.u_max[0]))
+        for key in ("N1", "N2", "Nu", "max_iterations", "max_evaluations"):
+            if key in params:
+                params[key] = int(params[key])
+        return cls(nnarx, plant.dt, **params)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:

@@ -21,6 +21,7 @@ from collections.abc import Callable
 from typing import NamedTuple, Protocol
 
 import numpy as np
+
 from plantlab.controllers.base import ControllerError
 
 CostBatch = Callable[[np.ndarray], np.ndarray]

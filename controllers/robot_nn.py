@@ -42,6 +42,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
 from plantlab.controllers.base import ControllerError
 from plantlab.controllers.computed_torque import (
     JointTracking,
@@ -49,7 +50,6 @@ from plantlab.controllers.computed_torque import (
     gain_matrix,
     trajectory_acceleration,
 )
-from plantlab.controllers.references import JointTrajectory
 from plantlab.plants.base import Plant
 
 #: default gains for the rehabilitation arm (SPEC §5), measured on its 30 s study task:
@@ -208,11 +208,11 @@ class NNRobotController(JointTracking):
         self.reset()
 
     @classmethod
-    def from_plant(cls, plant: Plant, trajectory: JointTrajectory | None = None,
-                   **kwargs: Any) -> NNRobotController:
-        """The controller for ``plant`` at its sample time, fed ``trajectory``'s qd''."""
+    def from_plant(cls, plant: Plant, reference: Any = None, **kwargs: Any
+                   ) -> NNRobotController:
+        """The controller for ``plant`` at its sample time, fed the reference's qd''."""
         return cls(cls._joints(plant), plant.dt,
-                   acceleration=trajectory_acceleration(trajectory), **kwargs)
+                   acceleration=trajectory_acceleration(reference), **kwargs)
 
     def reset(self) -> None:
         """Weights back to ``W = 0`` and the seeded initial ``V``."""

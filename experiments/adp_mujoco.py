@@ -16,26 +16,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from plantlab.controllers.adp.discrete import ADPResult, plant_step, q_learning  # noqa: E402
-from plantlab.controllers.linear import LQR  # noqa: E402
-from plantlab.controllers.registry import LQR_WEIGHTS, scenario  # noqa: E402
-from plantlab.plants.rollout import rollout  # noqa: E402
-from plantlab.plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
-
-from plantlab import plants  # noqa: E402
-
-#: per plant: wrong model for K0, state sampling scale, probing noise (input units)
-CASES: dict[str, dict[str, Any]] = {
-    "cartpole": {"rough": {"pole_mass": 3.0, "cart_mass": 6.0}, "x_scale": 0.003,
-                 "probing": 1.0, "duration": 8.0},
-    "helicopter": {"rough": {"mass": 2.6, "roll_inertia": 0.06, "pitch_inertia": 0.035},
-                   "x_scale": 0.003, "probing": 0.01, "duration": 15.0},
-}
+from plantlab import plants
+from plantlab.controllers.adp.discrete import ADPResult, plant_step, q_learning
+from plantlab.controllers.linear import LQR
+from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.rollout import rollout
+from plantlab.plants.trajectory import Trajectory
+from plantlab.studies.adp import MUJOCO_CASES
 
 
 def cost(traj: Trajectory, q: np.ndarray, r: np.ndarray) -> float:
@@ -51,18 +41,20 @@ def learned_gains(result: ADPResult, n: int) -> np.ndarray:
 
 def run_case(name: str, iterations: int, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
     """Learn, compare and simulate one plant; return metrics and plotting data."""
-    case = CASES[name]
+    case = MUJOCO_CASES[name]
     plant = plants.make(name)
-    q, r = (np.diag(w) for w in LQR_WEIGHTS[name])
+    weights = plant.controller_defaults["lqr"]
+    q, r = np.diag(weights["q"]), np.diag(weights["r"])
     zero_x, zero_u = np.zeros(plant.nx), np.zeros(plant.nu)
-    reference = LQR.from_plant(plant, zero_x, zero_u, q, r)
-    k0 = LQR.from_plant(plants.make(name, **case["rough"]), zero_x, zero_u, q, r).k
+    reference = LQR.from_plant(plant, q=q, r=r, x_eq=zero_x, u_eq=zero_u)
+    k0 = LQR.from_plant(plants.make(name, **case["rough"]), q=q, r=r, x_eq=zero_x,
+                        u_eq=zero_u).k
     result = q_learning(plant_step(plant), plant.nx, plant.nu, q, r, k0=k0, scheme="policy",
                         probing=case["probing"], x_scale=case["x_scale"], seed=seed,
                         max_iter=iterations, tol=1e-12)
     gains = learned_gains(result, plant.nx)
     rel = np.linalg.norm(gains - reference.k, axis=(1, 2)) / np.linalg.norm(reference.k)
-    _, x0 = scenario(plant)
+    x0 = plant.default_scenario().x0
     runs = {label: rollout(plant, controller, None, case["duration"], x0)
             for label, controller in (("learned", result.controller()),
                                       ("lqr_fd", reference))}
@@ -94,18 +86,24 @@ def plot(name: str, data: dict[str, Any], path: Path) -> Path:
         ax.grid(alpha=0.3)
     fig.suptitle(f"{name}: model-free Q-learning on MuJoCo physics data")
     fig.tight_layout()
-    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
     return path
 
 
-def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
-    """Both plants (``quick``: 4 policy iterations instead of 10)."""
+def run(ctx: Context) -> Result:
+    """Both plants: learn, compare, simulate, plot."""
     metrics = {}
-    for name in CASES:
-        metrics[name], data = run_case(name, 4 if quick else 10, seed)
-        plot(name, data, out / f"{name}_q_learning.png")
-    result = {"experiment": "adp-mujoco", "mode": "physics", "metrics": metrics,
-              "paper": {"method": "Q-learning (Bradtke, Ydstie & Barto 1994) as in SPEC §4"}}
-    write_json(out / "metrics.json", result)
-    return result
+    for name in MUJOCO_CASES:
+        metrics[name], data = run_case(name, ctx["iterations"], ctx.seed)
+        plot(name, data, ctx.out / f"{name}_q_learning.png")
+    return Result(metrics, {"method": "Q-learning (Bradtke, Ydstie & Barto 1994) as in SPEC §4"})
+
+
+EXPERIMENT = Experiment(
+    name="adp-mujoco",
+    summary="model-free Q-learning of the cart-pole and helicopter LQR gains from physics data",
+    run=run,
+    mode="physics",
+    settings={"iterations": 10},
+    quick={"iterations": 4},
+)

@@ -18,36 +18,40 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
+import scipy.linalg
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import scipy.linalg  # noqa: E402
-from plantlab.controllers.adp.basis import IterateHistory, value_kernel  # noqa: E402
-from plantlab.controllers.adp.continuous import (  # noqa: E402
+from plantlab.controllers.adp.basis import IterateHistory, value_kernel
+from plantlab.controllers.adp.continuous import (
     ct_hdp_model,
     integral_rl,
     kleinman,
     linear_simulator,
 )
-from plantlab.controllers.adp.discrete import linear_step, q_learning  # noqa: E402
-from plantlab.controllers.adp.hinf import hinf_q_learning  # noqa: E402
-from plantlab.plants.linear import F16_A, F16_B, F16_E, POWER_PLANT_A, POWER_PLANT_B, zoh  # noqa: E402
-from plantlab.plants.trajectory import atomic_write, write_json  # noqa: E402
+from plantlab.controllers.adp.discrete import linear_step, q_learning
+from plantlab.controllers.adp.hinf import hinf_q_learning
+from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.integrators import zoh
+from plantlab.studies.adp import (
+    ADHDP,
+    CT_HDP,
+    DOCUMENT_CARE,
+    DOCUMENT_CT_HDP,
+    F16_A,
+    F16_B,
+    F16_E,
+    F16_GAMMA,
+    POWER_PLANT_A,
+    POWER_PLANT_B,
+    X0,
+    Q,
+    R,
+    care,
+    game_riccati,
+)
 
-Q, R = np.eye(4), np.eye(1)
-X0 = np.array([1.0, 0.5, -0.5, 0.2])
-#: the document's printed "CARE" matrix (equal to the CT-HDP iterate 39, SPEC §4)
-DOCUMENT_CARE = np.array([[0.4750, 0.4766, 0.0601, 0.4751], [0.4766, 0.7831, 0.1237, 0.3829],
-                          [0.0601, 0.1237, 0.0513, 0.0298], [0.4751, 0.3829, 0.0298, 2.3370]])
-DOCUMENT_CT_HDP = np.array([[0.4753, 0.4771, 0.0602, 0.4770], [0.4771, 0.7838, 0.1238, 0.3852],
-                            [0.0602, 0.1238, 0.0513, 0.0302], [0.4770, 0.3852, 0.0302, 2.3462]])
 PLOTTED = ((0, 0), (0, 2), (1, 3), (3, 3))
-
-
-def care() -> np.ndarray:
-    return scipy.linalg.solve_continuous_are(POWER_PLANT_A, POWER_PLANT_B, Q, R)
 
 
 def rel_err(p: np.ndarray, ref: np.ndarray) -> float:
@@ -63,7 +67,8 @@ def updates_to(history: IterateHistory, ref: np.ndarray, tol: float) -> int | No
 def ct_hdp(updates: int) -> Any:
     """Vrabie's integral RL on the power plant (SPEC setting), probing kicks between updates."""
     return integral_rl(linear_simulator(POWER_PLANT_A, POWER_PLANT_B), POWER_PLANT_B, Q, R, X0,
-                       T=0.1, sample_dt=0.1, segments_per_update=15, updates=updates,
+                       T=CT_HDP["T"], sample_dt=CT_HDP["sample_dt"],
+                       segments_per_update=CT_HDP["segments_per_update"], updates=updates,
                        probing=0.5, seed=0)
 
 
@@ -81,22 +86,22 @@ def plot_p_entries(histories: dict[str, tuple[np.ndarray, IterateHistory]], p_st
         ax.legend(fontsize=8)
     fig.suptitle("Convergence of the P matrix parameters (dotted: scipy CARE)")
     fig.tight_layout()
-    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
     return path
 
 
-def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
-    """All the metrics of the issue (``quick``: fewer updates for the long runs)."""
+def run(ctx: Context) -> Result:
+    """Every method against its exact reference; ``p_entries.png``."""
+    seed = ctx.seed
     p_star = care()
-    ct60 = ct_hdp(40)  # 40 updates x 1.5 s = 60 s
-    ct_long = ct_hdp(120 if quick else 200)
-    model39 = ct_hdp_model(POWER_PLANT_A, POWER_PLANT_B, Q, R, 0.1, iterations=39)
+    ct60 = ct_hdp(CT_HDP["updates"])  # 40 updates x 1.5 s = 60 s
+    ct_long = ct_hdp(ctx["ct_hdp_long_updates"])
+    model39 = ct_hdp_model(POWER_PLANT_A, POWER_PLANT_B, Q, R, CT_HDP["T"], iterations=39)
 
-    dt = 0.01
+    dt = ADHDP["dt"]
     ad, bd = zoh(POWER_PLANT_A, POWER_PLANT_B, dt)
     adhdp = q_learning(linear_step(ad, bd), 4, 1, Q * dt, R * dt, probing=1.0, seed=seed,
-                       max_iter=400, tol=1e-15)
+                       max_iter=ADHDP["updates"], tol=1e-15)
     p_dt = scipy.linalg.solve_discrete_are(ad, bd, Q * dt, R * dt)
 
     ad1, bd1 = zoh(POWER_PLANT_A, POWER_PLANT_B, 0.1)
@@ -107,9 +112,8 @@ def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
     klein = kleinman(POWER_PLANT_A, POWER_PLANT_B, Q, R, np.zeros((1, 4)))
     kleinman_iters = updates_to(klein.history, p_star, 1e-9)
 
-    gamma = 1.0
-    p_game = scipy.linalg.solve_discrete_are(F16_A, np.hstack([F16_B, F16_E]), np.eye(3),
-                                             np.diag([1.0, -gamma**2]))
+    gamma = F16_GAMMA
+    p_game = game_riccati(gamma)
     game_plant = {"x": np.array([1.0, -1.0, 0.5])}
 
     def f16_step(u: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -144,11 +148,19 @@ def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
     plot_p_entries({"CT HDP (integral RL), 0.1 s samples, 1.5 s updates": (times_ct, ct60.history),
                     "DT ADHDP (Q-learning), 0.01 s":
                         (times_dt, adhdp.history.mapped(lambda h: value_kernel(h, 4)))},
-                   p_star, out / "p_entries.png")
-    result = {"experiment": "adp-power-plant", "mode": "paper", "metrics": metrics,
-              "paper": {"ct_hdp_after_40_updates": DOCUMENT_CT_HDP.tolist(),
-                        "printed_care": DOCUMENT_CARE.tolist(),
-                        "dt_adhdp": "P after 400 updates at 0.01 s"}}
-    write_json(out / "metrics.json", result)
-    return result
+                   p_star, ctx.out / "p_entries.png")
+    return Result(metrics, {"ct_hdp_after_40_updates": DOCUMENT_CT_HDP.tolist(),
+                            "printed_care": DOCUMENT_CARE.tolist(),
+                            "dt_adhdp": "P after 400 updates at 0.01 s"})
+
+
+EXPERIMENT = Experiment(
+    name="adp-power-plant",
+    summary="ADP (CT HDP / integral RL, DT ADHDP, Q-learning, Kleinman, H-inf Q-learning) "
+            "against exact Riccati solutions",
+    run=run,
+    mode="paper",
+    settings={"ct_hdp_long_updates": 200},
+    quick={"ct_hdp_long_updates": 120},
+)
 

@@ -1,37 +1,35 @@
-"""Cart-pole balance with LQR on MuJoCo's linearisation (the interim ``plantlab demo``).
+"""Cart-pole balance with LQR on MuJoCo's linearisation.
 
-The pole starts tilted by ``tilt`` rad; the LQR of ``controllers.linear.LQR.from_plant``
-(discrete Riccati solution on ``mujoco.mjd_transitionFD``) balances it on the physics.
+The pole starts tilted by 0.2 rad; the cart-pole's baseline LQR (discrete Riccati solution
+on ``mujoco.mjd_transitionFD``, the plant's declared weights) balances it on the physics,
+with encoder noise. Outputs: ``trajectory.npz``, ``response.png``, ``cartpole.mp4``.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Any
-
 import numpy as np
-from plantlab.controllers import make_controller
-from plantlab.plants.plotting import plot_response
-from plantlab.plants.rollout import rollout
-from plantlab.plants.trajectory import write_json
-from plantlab.plants.video import write_video
 
 from plantlab import plants
+from plantlab.controllers import make_controller
+from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.plants.metrics import saturated_samples, stat_percentiles
+from plantlab.plants.plotting import plot_response
+from plantlab.plants.rollout import rollout
+from plantlab.plants.video import write_video
 
 
-def run(out: Path, quick: bool = False, seed: int = 0, video: bool = True) -> dict[str, Any]:
-    """Balance from a 0.2 rad tilt for 6 s (2 s with ``quick``); write outputs into ``out``."""
-    plant = plants.make("cartpole", noise_std=(1e-4, 1e-4, 1e-3, 1e-3), seed=seed)
+def run(ctx: Context) -> Result:
+    """Balance from the tilt; write the trajectory, the response and the video."""
+    plant = plants.make("cartpole", noise_std=ctx["noise_std"], seed=ctx.seed)
     controller = make_controller("lqr", plant)
-    duration = 2.0 if quick else 6.0
-    x0 = np.array([0.0, 0.2, 0.0, 0.0])
-    traj = rollout(plant, controller, np.zeros(plant.ny), duration, x0, progress=not quick,
-                   metadata={"experiment": "cartpole-lqr", "seed": seed})
-    traj.save(out / "trajectory.npz")
-    plot_response(traj, out / "response.png", title="cart-pole LQR balance (physics mode)")
-    if video:
-        write_video(plant, traj, out / "cartpole.mp4", fps=30, width=640, height=480,
-                    progress=not quick)
+    x0 = np.array([0.0, ctx["tilt_rad"], 0.0, 0.0])
+    traj = rollout(plant, controller, np.zeros(plant.ny), ctx["duration"], x0,
+                   progress=ctx.progress, metadata={"experiment": "cartpole-lqr"})
+    traj.save(ctx.out / "trajectory.npz")
+    plot_response(traj, ctx.out / "response.png", title="cart-pole LQR balance (physics mode)")
+    if ctx["video"]:
+        write_video(plant, traj, ctx.out / "cartpole.mp4", fps=30, width=640, height=480,
+                    progress=ctx.progress)
     angle = np.abs(traj.state[:, 1])
     settled = np.nonzero(angle > 0.01)[0]
     metrics = {
@@ -41,11 +39,19 @@ def run(out: Path, quick: bool = False, seed: int = 0, video: bool = True) -> di
         and settled[-1] + 1 < len(traj) else 0.0,
         "max_cart_travel_m": float(np.abs(traj.state[:, 0]).max()),
         "max_abs_force_N": float(np.abs(traj.u_applied).max()),
-        "saturated_samples": int(traj.saturated.any(axis=1).sum()),
+        "saturated_samples": saturated_samples(traj),
         "closed_loop_poles_abs_max": float(np.abs(controller.closed_loop_poles).max()),
-        "solve_ms_median": float(np.median(traj.stats["solve_ms"])),
+        "solve_ms_median": stat_percentiles(traj, "solve_ms")["median"],
     }
-    result = {"experiment": "cartpole-lqr", "mode": "physics", "metrics": metrics,
-              "paper": {}, "metadata": traj.metadata}
-    write_json(out / "metrics.json", result)
-    return result
+    return Result(metrics)
+
+
+EXPERIMENT = Experiment(
+    name="cartpole-lqr",
+    summary="cart-pole balanced by LQR on MuJoCo's linearisation, with video",
+    run=run,
+    mode="physics",
+    settings={"duration": 6.0, "tilt_rad": 0.2, "noise_std": (1e-4, 1e-4, 1e-3, 1e-3),
+              "video": True},
+    quick={"duration": 2.0},
+)

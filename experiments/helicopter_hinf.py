@@ -1,223 +1,29 @@
 """H-infinity GPMN-ENMPC vs feedback linearisation on the planar helicopter (SPEC §2 Ex. 3).
 
-Scenario (ours; the document does not give its initial state): the helicopter hovers
-level at the origin when the disturbances of the document start at ``t = 0``: constant
-translational accelerations ``d_x = d_y = 3 m/s^2`` (forces ``m d``) and attitude
-accelerations ``d_theta = d_phi = 10 sin(0.5 t) rad/s^2`` (torques ``I d``). Both
-controllers must tilt to about (-0.33, 0.31) rad and hold the position; the index of
-eq. 55, ``J = int_0^24 (x' W x + alpha' alpha) dt`` with ``W = diag(50000, 1, 50000, 1,
-0, 1, 0, 1)`` on ``[x, x', y, y', theta, theta', phi, phi']`` and ``alpha`` the commanded
-attitude accelerations (torque / inertia, the document's unit-inertia inputs, ``Q = I``),
-is integrated over the document's 24 s.
-
-Both controllers are feedback linearisations (:class:`HelicopterFL`): the known constant
-part of the disturbance is absorbed by the chain coordinates, the attitude disturbance is
-estimated one sample late from the measured rates (time-delay estimate; the "partially
-known disturbance" compensation of the document's eq. 25/31, whose text is missing from
-our copy), and they differ in the virtual input ``v`` of the two 4th-order chains:
-
-- FL: ``v = -K z`` per axis with all four poles at ``-p``; ``p = FL_POLE`` (6, the best
-  single pole location for this index from a sweep over ``FL_POLES``; poles at -2 cost
-  more than 20 times as much);
-- H-inf GPMN-ENMPC: ``v`` is the H-infinity GPMN law (:class:`HInfCLFProblem`,
-  document eq. 35) of ``V = z' blkdiag(P4, P4) z`` with ``sigma = SIGMA |z|^2``,
-  attenuation ``GAMMA`` of the residual attitude disturbance ``w`` (entering as
-  ``D(s) w``) to the output ``h = 0.1 [x, y]``, and an order-1 Bernstein guide over the
-  eight chain states for the two snaps (18 parameters, the document's theta_1..18, of which
-  the two constant terms are held at 0 so that ``xi(0) = 0`` as Proposition III requires:
-  free, they bias the hover and cost about 0.8 % of the index), warm-started at the FL law and
-  re-optimised every ``T_I = 1 s`` over ``T = 2 s`` by CMA-ES (GA 50 x 50 as the
-  document's baseline in the full run);
-- the same with the H-inf CLF of our FL design (``hinf_enmpc_fl_clf``): the document
-  builds ``P4`` "by the feedback linearization method" for its (unknown) FL gains; for our
-  gains the same recipe gives the Lyapunov matrix of the FL chain,
-  ``(A - BK)' P + P (A - BK) = -CLF_Q I`` (:func:`fl_clf_block`). Near the trim the FL law
-  then meets the H-inf decrease condition (the quadratic form of the condition under the FL
-  law is negative definite: largest eigenvalue -2.46 at ``CLF_Q = 5``; it turns positive
-  above ``CLF_Q`` of about 9.8, as ``P`` grows with ``q`` and the disturbance term with
-  ``q^2``), so the GPMN law starts from it unchanged; with the printed ``P4`` the FL law
-  violates it in part of the transient and the projection changes it.
-
-Deviations from the printed settings, with the reasons measured:
-
-- ``sigma = 0.005 |z|^2`` (not given for Ex. 3): where ``V_z B = 0`` the chain with
-  ``P4`` only achieves ``V' <= -0.0134 |z|^2``, so the 0.1 of Ex. 1-2 leaves ``K_V``
-  empty there;
-- ``T_o = 0.02 s`` (``N = 100``) instead of 0.1 s (``N = 20``): Euler at 0.1 s is
-  unstable for any chain law with poles faster than about -5 (jerk gain ``4p`` times 0.1
-  above 2), so the 0.1 s predictions rank fast laws as diverging;
-- ``Z = 1e-4 I`` instead of ``I``: the chain gains are ``10^2..10^3`` in these units,
-  so ``Z = I`` outweighs the whole horizon cost and freezes ``theta``;
-- ``|theta_i| <= 1500`` (the FL law at poles -6 needs 1296).
-
-Paper mode runs on ``helicopter-nominal`` (the hover model, RK4), physics mode on the
-MuJoCo helicopter (gimbal coupling, inertia about the pitch axis varying with roll), at
-the document's ``T_s = 0.02 s``.
+The scenario, index, CLFs and controllers are the study's
+(:mod:`plantlab.studies.helicopter_hinf`, whose docstring gives every setting and the
+deviations from the printed ones, measured). Paper mode runs on ``helicopter-nominal`` (the
+hover model, RK4), physics mode on the MuJoCo helicopter (gimbal coupling, inertia about the
+pitch axis varying with roll), at the document's ``T_s = 0.02 s``: FL, H-inf GPMN-ENMPC with
+the printed ``P4`` and with the CLF of our FL design (CMA-ES), the GA 50 x 50 as the
+document's optimiser and the FL pole sweep (full run only). Outputs: ``metrics.json``,
+``response_paper_mode.png``, ``response_physics_mode.png`` and ``helicopter_hinf.mp4``.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from plantlab.controllers.clf import HInfCLFProblem, QuadraticCLF  # noqa: E402
-from plantlab.controllers.enmpc import ENMPC, QuadraticStageCost, trajectory_cost  # noqa: E402
-from plantlab.controllers.feedback_linearization import (  # noqa: E402
-    CHAIN_A,
-    CHAIN_B,
-    HelicopterChains,
-    HelicopterFL,
-)
-from plantlab.controllers.guides import BernsteinGuide  # noqa: E402
-from plantlab.controllers.population import (  # noqa: E402
-    Budget,
-    CMAESOptimiser,
-    GeneticOptimiser,
-    Optimiser,
-)
-from plantlab.plants.rollout import rollout  # noqa: E402
-from plantlab.plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
-from plantlab.plants.video import write_video  # noqa: E402
-from scipy.linalg import solve_continuous_lyapunov  # noqa: E402
-from tqdm.auto import tqdm  # noqa: E402
-
-from plantlab import plants  # noqa: E402
-
-P4 = np.array([[14.48, 11.45, 3.99, 0.74], [11.45, 9.77, 3.44, 0.66],
-               [3.99, 3.44, 1.28, 0.24], [0.74, 0.66, 0.24, 0.05]])
-"""The document's H-infinity CLF block (eq. 54), one per position chain."""
-INDEX_WEIGHTS = np.diag([50000.0, 1.0, 50000.0, 1.0, 0.0, 1.0, 0.0, 1.0])
-KNOWN_ACCELERATION = (3.0, 3.0)
-ATTITUDE_AMPLITUDE, ATTITUDE_FREQUENCY = 10.0, 0.5
-T_FINAL = 24.0
-HORIZON, T_O, T_I, Z_WEIGHT = 2.0, 0.02, 1.0, 1e-4
-SIGMA, GAMMA, OUTPUT_GAIN, THETA_BOUND = 0.005, 10.0, 0.1, 1500.0
-FL_POLE, FL_POLES = 6.0, (2.0, 4.0, 6.0, 8.0)
-CLF_Q = 5.0
-CMA = {"sigma0": 20.0, "explore": 0.0, "generations": 1000}
-BUDGET_MS = 300.0
-DOCUMENT = {"hinf_enmpc": 3280.0, "fl": 5741.0}
-
-
-INDEX = QuadraticStageCost(INDEX_WEIGHTS, np.eye(2))
-"""Stage cost of eq. 55, ``s' W s + alpha' alpha`` (``Q = I``)."""
-
-
-class ChainIndex:
-    """Eq. 55's stage cost for chain states and snaps: ``INDEX(T^-1(z), alpha(z, v))``.
-
-    The predicted ``alpha`` is the nominal one (the disturbance compensation is left
-    out of the predictions).
-    """
-
-    def __init__(self, chains: HelicopterChains) -> None:
-        self.chains = chains
-
-    def __call__(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
-        s = self.chains.state(z)
-        return INDEX(s, self.chains.attitude_acceleration(s, v, check=False))
-
-
-def fl_clf_block(pole: float = FL_POLE, q: float = CLF_Q) -> np.ndarray:
-    """``P`` of one chain with ``(A - BK)' P + P (A - BK) = -q I`` for the FL gains ``K``."""
-    closed = CHAIN_A - CHAIN_B @ chain_gains(pole)[None]
-    return solve_continuous_lyapunov(closed.T, -q * np.eye(4))
-
-
-def chain_gains(pole: float) -> np.ndarray:
-    """``K`` placing the four poles of a chain at ``-pole``."""
-    return np.poly(np.full(4, -pole))[1:][::-1]
-
-
-def guide_parameters(guide: BernsteinGuide, gains: np.ndarray) -> np.ndarray:
-    """``theta`` with ``guide(z, theta) = -K z`` per chain (exact: the guide is affine)."""
-    z = np.random.default_rng(0).normal(size=(4 * guide.n_terms, 8))
-    phi = guide.basis(z)
-    theta = np.concatenate([np.linalg.lstsq(phi, -(z[:, 4 * j:4 * j + 4] @ gains),
-                                            rcond=None)[0] for j in range(2)])
-    target = -np.stack([z[:, :4] @ gains, z[:, 4:] @ gains], axis=1)
-    assert np.allclose(guide(z, theta), target, atol=1e-6 * np.abs(target).max())
-    return theta
-
-
-def disturbance(plant: Any):
-    """The document's disturbances as the plant's forces and torques, ``w(t)``."""
-    p = plant.params
-    force = p.mass * np.asarray(KNOWN_ACCELERATION)
-    inertia = np.array([p.pitch_inertia, p.roll_inertia])
-
-    def w(t: float) -> np.ndarray:
-        return np.concatenate([force, inertia * ATTITUDE_AMPLITUDE
-                               * np.sin(ATTITUDE_FREQUENCY * t)])
-
-    return w
-
-
-def _inertia(plant: Any) -> np.ndarray:
-    return np.array([plant.params.pitch_inertia, plant.params.roll_inertia])
-
-
-def _chains(plant: Any) -> HelicopterChains:
-    p = plant.params
-    return HelicopterChains(p.thrust / p.mass, KNOWN_ACCELERATION)
-
-
-def fl_controller(plant: Any, pole: float = FL_POLE) -> HelicopterFL:
-    """The FL baseline with all chain poles at ``-pole`` and the disturbance estimate."""
-    return HelicopterFL(_chains(plant), _inertia(plant), gains=chain_gains(pole),
-                        estimate_dt=plant.dt, torque_limit=plant.u_max)
-
-
-def hinf_enmpc(plant: Any, optimiser: Optimiser | None = None,
-               budget: Budget | None = None, clf_block: np.ndarray = P4) -> HelicopterFL:
-    """The H-inf GPMN-ENMPC of the module docstring inside the FL outer loop, with the
-    CLF ``blkdiag(clf_block, clf_block)`` (default: the printed ``P4``)."""
-    chains = _chains(plant)
-    problem = HInfCLFProblem(
-        chains.model(), QuadraticCLF(np.kron(np.eye(2), clf_block), SIGMA), GAMMA,
-        chains.disturbance_matrix, h=lambda z: OUTPUT_GAIN * z[:, [0, 4]],
-        on_empty="steepest",
-    )
-    guide = BernsteinGuide(8, 1, 2, bound=THETA_BOUND, vanish_at_origin=True)
-    if optimiser is None:
-        optimiser = CMAESOptimiser(**CMA)
-    if budget is None and isinstance(optimiser, CMAESOptimiser):
-        budget = Budget(evaluations=10**6, ms=BUDGET_MS)
-    inner = ENMPC(problem, guide, ChainIndex(chains), HORIZON, T_o=T_O, T_I=T_I,
-                  dt=plant.dt, Z=Z_WEIGHT, optimiser=optimiser, bound=THETA_BOUND,
-                  budget=budget, theta0=guide_parameters(guide, chain_gains(FL_POLE)))
-    return HelicopterFL(chains, _inertia(plant), inner=inner, estimate_dt=plant.dt,
-                        torque_limit=plant.u_max)
-
-
-def evaluate(plant: Any, controller: HelicopterFL, duration: float) -> tuple[dict, Trajectory]:
-    """Run the scenario; the index, position errors and controller diagnostics."""
-    traj = rollout(plant, controller, None, duration, np.zeros(8),
-                   disturbance=disturbance(plant))
-    pos = traj.state[:, [0, 2]]
-    settled = traj.time >= min(5.0, duration / 2)
-    inner = controller.inner
-    ms = traj.stats.get("inner_opt_ms", np.array([np.nan]))
-    ms = ms[np.isfinite(ms)]
-    out = {
-        "index": trajectory_cost(traj, plant.nominal, INDEX, 1.0 / _inertia(plant)),
-        "max_position_error_m": float(np.abs(pos).max()),
-        "rms_position_error_m": float(np.sqrt(np.mean(pos**2))),
-        "max_position_error_after_5s_m": float(np.abs(pos[settled]).max()),
-        "final_attitude_rad": traj.final_state[[4, 6]].tolist(),
-        "max_torque_nm": float(np.abs(traj.u_applied).max()),
-        "saturated_samples": int((np.abs(traj.u_applied) >= plant.u_max - 1e-9).any(axis=1)
-                                 .sum()),
-    }
-    if inner is not None:
-        out.update(empty_admissible_set_events=inner.problem.empty_events,
-                   opt_ms=ms.tolist())
-    return out, traj
+from plantlab import plants
+from plantlab.controllers.population import CMAESOptimiser, GeneticOptimiser
+from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.progress import progress as progress_bar
+from plantlab.plants.trajectory import Trajectory
+from plantlab.plants.video import write_video
+from plantlab.studies import helicopter_hinf as study
 
 
 def _plot(trajs: dict[str, Trajectory], inertia: np.ndarray, path: Path, title: str) -> None:
@@ -237,55 +43,53 @@ def _plot(trajs: dict[str, Trajectory], inertia: np.ndarray, path: Path, title: 
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
-    plt.close(fig)
+    save_figure(fig, path, dpi=90)
 
 
 def _summary(result: dict) -> dict:
     return {k: v for k, v in result.items() if k != "opt_ms"}
 
 
-def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
-    """Paper and physics mode (``quick``: 3 s, no GA, FL sweep, video)."""
-    out = Path(out)
-    duration = 3.0 if quick else T_FINAL
+def run(ctx: Context) -> Result:
+    """Paper and physics mode (``quick``: 3 s, no GA, no FL sweep, no video)."""
+    duration, seed = ctx["duration"], ctx.seed
+    budget = study.cma_budget(ctx["cma_ms"])
     modes = {"paper_mode": "helicopter-nominal", "physics_mode": "helicopter"}
     results: dict[str, dict[str, dict]] = {}
     ms: dict[str, list[float]] = {}
-    jobs = [("fl", None, P4), ("hinf_enmpc", "cma_es", P4),
-            ("hinf_enmpc_fl_clf", "cma_es", fl_clf_block())]
-    if not quick:
-        jobs += [("hinf_enmpc_ga", "ga_50x50", P4)]
+    jobs = [("fl", None, study.P4), ("hinf_enmpc", "cma_es", study.P4),
+            ("hinf_enmpc_fl_clf", "cma_es", study.fl_clf_block())]
+    if ctx["ga"]:
+        jobs += [("hinf_enmpc_ga", "ga_50x50", study.P4)]
     for mode, name in modes.items():
         plant = plants.make(name)
         results[mode], trajs = {}, {}
-        for label, optimiser, block in tqdm(jobs, desc=f"helicopter-hinf {mode}", unit="run"):
+        for label, optimiser, block in progress_bar(jobs, enabled=ctx.progress,
+                                                    desc=f"helicopter-hinf {mode}", unit="run"):
             if optimiser is None:
-                controller = fl_controller(plant)
+                controller = study.fl_controller(plant)
             elif optimiser == "ga_50x50":
-                controller = hinf_enmpc(plant, GeneticOptimiser(seed=seed), clf_block=block)
+                controller = study.hinf_enmpc(plant, GeneticOptimiser(seed=seed),
+                                              clf_block=block)
             else:
-                controller = hinf_enmpc(plant, CMAESOptimiser(seed=seed, **CMA),
-                                        clf_block=block)
-            res, trajs[label] = evaluate(plant, controller, duration)
+                controller = study.hinf_enmpc(plant, CMAESOptimiser(seed=seed, **study.CMA),
+                                              budget=budget, clf_block=block)
+            res, trajs[label] = study.evaluate(plant, controller, duration)
             if optimiser is not None:
                 ms.setdefault(optimiser, []).extend(res["opt_ms"])
             results[mode][label] = _summary(res)
-        if not quick:
-            for pole in FL_POLES:
-                results[mode][f"fl_poles_-{pole:g}"] = _summary(
-                    evaluate(plant, fl_controller(plant, pole), duration)[0])
+        for pole in ctx["fl_poles"]:
+            results[mode][f"fl_poles_-{pole:g}"] = _summary(
+                study.evaluate(plant, study.fl_controller(plant, pole), duration)[0])
         _plot({k: trajs[k] for k in ("fl", "hinf_enmpc", "hinf_enmpc_fl_clf")},
-              _inertia(plant),
-              out / f"response_{mode}.png",
-              f"helicopter, {mode.replace('_', ' ')}: FL (poles -{FL_POLE:g}) vs H-inf "
+              study.inertia(plant), ctx.out / f"response_{mode}.png",
+              f"helicopter, {mode.replace('_', ' ')}: FL (poles -{study.FL_POLE:g}) vs H-inf "
               "GPMN-ENMPC")
-        if mode == "physics_mode" and not quick:
-            write_video(plant, trajs["hinf_enmpc"], out / "helicopter_hinf.mp4",
-                        width=480, height=360, progress=True)
-    rows = [{"case": key, "document": DOCUMENT if key == "index" else None,
-             **{mode: {label: r[key] for label, r in results[mode].items()}
-                for mode in modes}}
+        if mode == "physics_mode" and ctx["video"]:
+            write_video(plant, trajs["hinf_enmpc"], ctx.out / "helicopter_hinf.mp4",
+                        width=480, height=360, progress=ctx.progress)
+    rows = [{"case": key, **{mode: {label: r[key] for label, r in results[mode].items()}
+                             for mode in modes}}
             for key in ("index", "max_position_error_m", "rms_position_error_m",
                         "max_position_error_after_5s_m")]
     metrics = {
@@ -298,13 +102,17 @@ def run(out: Path, quick: bool = False, seed: int = 0) -> dict[str, Any]:
         "optimiser_ms_median": {k: float(np.median(v)) for k, v in ms.items() if v},
         "optimiser_ms_p99": {k: float(np.percentile(v, 99)) for k, v in ms.items() if v},
     }
-    settings = {"duration": duration, "T": HORIZON, "T_o": T_O, "T_I": T_I, "Z": Z_WEIGHT,
-                "sigma": SIGMA, "gamma": GAMMA, "output_gain": OUTPUT_GAIN,
-                "theta_bound": THETA_BOUND, "fl_pole": FL_POLE, "cma_es": CMA,
-                "clf_printed_P4": P4.tolist(), "clf_fl_design_q": CLF_Q,
-                "cma_budget_ms": BUDGET_MS, "known_acceleration": KNOWN_ACCELERATION,
-                "attitude_disturbance": f"{ATTITUDE_AMPLITUDE} sin({ATTITUDE_FREQUENCY} t)",
-                "seed": seed}
-    result = {"experiment": "helicopter-hinf", "metrics": metrics, "settings": settings}
-    write_json(out / "metrics.json", result)
-    return result
+    paper = {"index": study.DOCUMENT, "clf_printed_P4": study.P4.tolist()}
+    return Result(metrics, paper)
+
+
+EXPERIMENT = Experiment(
+    name="helicopter-hinf",
+    summary="H-inf GPMN-ENMPC vs feedback linearisation on the disturbed planar helicopter "
+            "(eq. 55 index, paper and physics mode)",
+    run=run,
+    mode="paper+physics",
+    settings={"duration": study.T_FINAL, "cma_ms": None, "ga": True,
+              "fl_poles": study.FL_POLES, "video": True},
+    quick={"duration": 3.0, "ga": False, "fl_poles": (), "video": False},
+)

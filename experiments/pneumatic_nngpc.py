@@ -2,12 +2,13 @@
 
 1. Collect training and validation data (3000 samples each at 0.1 s) from the MuJoCo
    pneumatic plant under a weak stabilising feedback with excitation bursts
-   (:mod:`identification.collect`); train NNARX(4,4,1) with 12 hidden units by
+   (:mod:`plantlab.identification.collect`); train NNARX(4,4,1) with 12 hidden units by
    Levenberg-Marquardt (5 restarts); validate (one-step, 10-step, simulation, residual
    tests); sweep the hidden-unit count (full run only).
-2. Drive the MuJoCo plant with the NN generalised predictive controller (N1 = 1, N2 = 10,
-   Nu = 2, rho = 0.05, BFGS + soft line search, input limits inside the optimisation)
-   through steps of increasing amplitude up to nearly the full stroke (the study's Fig. 3).
+2. Drive the MuJoCo plant with the NN generalised predictive controller (the study's
+   tuning, BFGS + soft line search, input limits inside the optimisation) through steps
+   of increasing amplitude up to nearly the full stroke (the study's Fig. 3); the same
+   with the study's clipping and with the reference previewed.
 3. Write ``metrics.json`` (ours beside the document's qualitative result), the figures
    (training data like Fig. 2, closed loop like Fig. 3, validation), ``trajectory.npz``,
    and ``pneumatic.mp4``.
@@ -16,68 +17,25 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from plantlab.controllers.nngpc import NNGPC  # noqa: E402
-from plantlab.controllers.references import steps  # noqa: E402
-from plantlab.experiments.identify import identify  # noqa: E402
-from plantlab.identification.nnarx import Lags  # noqa: E402
-from plantlab.plants.rollout import rollout  # noqa: E402
-from plantlab.plants.trajectory import Trajectory, atomic_write, write_json  # noqa: E402
-from plantlab.plants.video import write_video  # noqa: E402
-
-from plantlab import plants  # noqa: E402
-
-#: set-point levels (m): steps of 0.02, 0.05, 0.1, 0.2, 0.3 and 0.44 m, up and down
-LEVELS = (0.0, 0.01, -0.01, 0.025, -0.025, 0.05, -0.05, 0.1, -0.1, 0.15, -0.15, 0.22, -0.22)
-HOLD_S = 5.0
-
-PAPER = {
-    "figure": "Fig. 3: steps of increasing amplitude up to nearly the full stroke",
-    "result": "smooth response, little or no overshoot, same behaviour for small and large "
-              "steps, u within -5..5",
-    "settings": {"N1": 1, "N2": 10, "Nu": 2, "rho": 0.05, "hidden": 12, "lags": [4, 4, 1],
-                 "samples": 3000, "dt": 0.1},
-}
-
-
-class CostComparingNNGPC(NNGPC):
-    """NNGPC that also solves each sample's problem the study's way (unconstrained, then
-    clipped) and records both optimal costs, outside the timed solve."""
-
-    def compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
-        u = super().compute(t, y, r)
-        costs = self.mode_costs()
-        self.stats.update(cost_inside=costs["inside"], cost_clip=costs["clip"])
-        return u
-
-
-def step_reference(levels: tuple[float, ...] = LEVELS, hold_s: float = HOLD_S):
-    """Piecewise-constant reference through ``levels``, each held ``hold_s`` seconds."""
-    return steps(np.arange(len(levels)) * hold_s, list(levels))
-
-
-def step_overshoots(traj: Trajectory, levels: tuple[float, ...], hold_s: float) -> list[float]:
-    """Overshoot (% of the step size) after each step of the reference."""
-    n_hold = int(round(hold_s / traj.dt))
-    y = traj.output[:, 0]
-    out = []
-    for i in range(1, len(levels)):
-        size = levels[i] - levels[i - 1]
-        window = y[i * n_hold : (i + 1) * n_hold]
-        beyond = np.sign(size) * (window - levels[i])
-        out.append(float(max(0.0, beyond.max()) / abs(size) * 100.0))
-    return out
+from plantlab import plants
+from plantlab.controllers.nngpc import NNGPC
+from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.identification.nnarx import Lags
+from plantlab.identification.pipeline import identify
+from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.metrics import rms, stat_percentiles, tracking_error
+from plantlab.plants.rollout import rollout
+from plantlab.plants.trajectory import Trajectory
+from plantlab.plants.video import write_video
+from plantlab.studies import pneumatic_servo as study
 
 
 def _rmse(traj: Trajectory) -> float:
     """Root-mean-square position tracking error (m)."""
-    return float(np.sqrt(np.mean((traj.output[:, 0] - traj.reference[:, 0]) ** 2)))
+    return float(rms(tracking_error(traj)[:, 0]))
 
 
 def plot_closed_loop(traj: Trajectory, path: Path) -> Path:
@@ -96,36 +54,34 @@ def plot_closed_loop(traj: Trajectory, path: Path) -> Path:
         ax.grid(alpha=0.3)
     fig.suptitle("NNGPC on the MuJoCo pneumatic servo (N1=1, N2=10, Nu=2, rho=0.05)")
     fig.tight_layout()
-    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=110))
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
-def run(out: Path, quick: bool = False, seed: int = 0, video: bool = True) -> dict[str, Any]:
-    """Run the study (``quick``: 600 samples, 1 restart, fewer steps, no sweep)."""
-    samples = 600 if quick else 3000
-    ident = identify("pneumatic", out, samples=samples, hidden=12, lags=Lags(4, 4, 1),
-                     restarts=1 if quick else 5, seed=seed,
-                     sweep=() if quick else (2, 4, 6, 8, 10, 12, 14, 16), progress=not quick)
-    levels = LEVELS[:6] if quick else LEVELS
+def run(ctx: Context) -> Result:
+    """Identify, then drive the plant (``quick``: 600 samples, 1 restart, fewer steps)."""
+    ident = identify("pneumatic", ctx.out, samples=ctx["samples"], hidden=ctx["hidden"],
+                     lags=Lags(*ctx["lags"]), restarts=ctx["restarts"], seed=ctx.seed,
+                     sweep=ctx["sweep"], progress=ctx.progress)
+    levels = study.LEVELS[:ctx["levels"]]
     plant = plants.make("pneumatic")
-    controller = CostComparingNNGPC(ident.model, plant.dt)
-    reference = step_reference(levels)
-    duration = len(levels) * HOLD_S
-    traj = rollout(plant, controller, reference, duration, progress=not quick,
-                   metadata={"experiment": "pneumatic-nngpc", "seed": seed})
+    controller = study.CostComparingNNGPC(ident.model, plant.dt)
+    reference = study.step_reference(levels)
+    duration = len(levels) * study.HOLD_S
+    traj = rollout(plant, controller, reference, duration, progress=ctx.progress,
+                   metadata={"experiment": "pneumatic-nngpc", "seed": ctx.seed})
     clipped = rollout(plant, NNGPC(ident.model, plant.dt, constraints="clip"), reference,
                       duration)
     previewed = rollout(plant, NNGPC(ident.model, plant.dt, preview=reference), reference,
                         duration)
-    traj.save(out / "trajectory.npz")
-    plot_closed_loop(traj, out / "closed_loop.png")
-    if video:
-        write_video(plant, traj, out / "pneumatic.mp4", fps=30, width=480, height=480,
-                    progress=not quick)
+    traj.save(ctx.out / "trajectory.npz")
+    plot_closed_loop(traj, ctx.out / "closed_loop.png")
+    if ctx["video"]:
+        write_video(plant, traj, ctx.out / "pneumatic.mp4", fps=30, width=480, height=480,
+                    progress=ctx.progress)
     stats = traj.stats
-    overshoots = step_overshoots(traj, levels, HOLD_S)
+    overshoots = study.step_overshoots(traj, levels, study.HOLD_S)
     cost_in, cost_clip = stats["cost_inside"], stats["cost_clip"]
+    solve = stat_percentiles(traj, "solve_ms")
     metrics = {
         "one_step_nrmse": ident.metrics["one_step_nrmse"],
         "k_step_nrmse": ident.metrics["k_step_nrmse"],
@@ -135,8 +91,9 @@ def run(out: Path, quick: bool = False, seed: int = 0, video: bool = True) -> di
         "overshoot_pct_per_step": overshoots,
         "u_min": float(traj.u_applied.min()),
         "u_max": float(traj.u_applied.max()),
-        "solve_ms_median": float(np.median(stats["solve_ms"])),
-        "solve_ms_p99": float(np.percentile(stats["solve_ms"], 99)),
+        "u_commanded_max_abs": float(np.abs(traj.u_commanded).max()),
+        "solve_ms_median": solve["median"],
+        "solve_ms_p99": solve["p99"],
         "iterations_mean": float(np.mean(stats["iterations"])),
         "evaluations_mean": float(np.mean(stats["evaluations"])),
         "caps_hit": int(np.sum(stats["cap_hit"])),
@@ -146,15 +103,25 @@ def run(out: Path, quick: bool = False, seed: int = 0, video: bool = True) -> di
             "samples_clip_costlier": int(np.sum(cost_clip > cost_in * (1 + 1e-9) + 1e-12)),
             "max_clip_excess": float(np.max(cost_clip - cost_in)),
             "clip_tracking_rmse": _rmse(clipped),
-            "clip_max_overshoot_pct": max(step_overshoots(clipped, levels, HOLD_S)),
+            "clip_max_overshoot_pct": max(study.step_overshoots(clipped, levels, study.HOLD_S)),
         },
         "preview": {  # beyond the study: the reference known N2 samples ahead
             "tracking_rmse": _rmse(previewed),
-            "max_overshoot_pct": max(step_overshoots(previewed, levels, HOLD_S)),
+            "max_overshoot_pct": max(study.step_overshoots(previewed, levels, study.HOLD_S)),
         },
         "identification": ident.metrics,
+        "controller": controller.describe(),
     }
-    result = {"experiment": "pneumatic-nngpc", "mode": "physics", "metrics": metrics,
-              "paper": PAPER, "controller": controller.describe()}
-    write_json(out / "metrics.json", result)
-    return result
+    return Result(metrics, study.PAPER)
+
+
+EXPERIMENT = Experiment(
+    name="pneumatic-nngpc",
+    summary="the pneumatic servo study end to end: identify NNARX(4,4,1), drive it by NNGPC",
+    run=run,
+    mode="physics",
+    settings={"samples": study.SAMPLES, "hidden": study.HIDDEN,
+              "lags": study.LAGS.as_tuple(), "restarts": study.RESTARTS, "sweep": study.SWEEP,
+              "levels": len(study.LEVELS), "video": True},
+    quick={"samples": 600, "restarts": 1, "sweep": (), "levels": 6},
+)

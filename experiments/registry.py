@@ -1,46 +1,33 @@
-"""Experiments by name: ``run(out, quick, seed) -> metrics dict``."""
+"""Experiments by name: plantlab's own, ``plantlab.experiments`` entry points and
+``package.module:EXPERIMENT`` specs (each an :class:`Experiment`)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from pathlib import Path
-from typing import Any
+from plantlab.experiments.framework import Experiment, ExperimentError
+from plantlab.plugins import Registry
 
-from plantlab.experiments import (
-    adp_mujoco,
-    adp_power_plant,
-    cartpole_lqr,
-    helicopter_hinf,
-    omni_enmpc,
-    pendulum_enmpc,
-    pneumatic_nngpc,
-    rehab_arm,
-)
-
-EXPERIMENTS: dict[str, Callable[..., dict[str, Any]]] = {
-    "pneumatic-nngpc": pneumatic_nngpc.run,
-    "rehab-arm": rehab_arm.run,
-    "adp-power-plant": adp_power_plant.run,
-    "adp-mujoco": adp_mujoco.run,
-    "pendulum-enmpc": pendulum_enmpc.run,
-    "omni-enmpc": omni_enmpc.run,
-    "helicopter-hinf": helicopter_hinf.run,
-    "cartpole-lqr": cartpole_lqr.run,
-}
-#: experiments that take ``robustness=True`` (``plantlab run NAME --robustness``)
-ROBUSTNESS = {"rehab-arm"}
+EXPERIMENTS = Registry("experiment", "plantlab.experiments", {
+    name: f"plantlab.experiments.{name.replace('-', '_')}:EXPERIMENT"
+    for name in ("pneumatic-nngpc", "rehab-arm", "adp-power-plant", "adp-mujoco",
+                 "pendulum-enmpc", "omni-enmpc", "helicopter-hinf", "cartpole-lqr")
+}, error=ExperimentError)
 
 
 def experiment_names() -> list[str]:
-    return list(EXPERIMENTS)
+    """Names of all registered experiments."""
+    return EXPERIMENTS.names()
 
 
-def run_experiment(name: str, out: Path, quick: bool = False, seed: int = 0,
-                   robustness: bool = False) -> dict[str, Any]:
-    """Run experiment ``name`` writing into ``out``; return its metrics dict."""
-    if name not in EXPERIMENTS:
-        raise ValueError(f"unknown experiment {name!r}; known: {', '.join(EXPERIMENTS)}")
-    if robustness and name not in ROBUSTNESS:
-        raise ValueError(f"experiment {name} has no robustness study")
-    options = {"robustness": True} if robustness else {}
-    return EXPERIMENTS[name](out, quick=quick, seed=seed, **options)
+def experiment(name: str) -> Experiment:
+    """The experiment registered as ``name`` (or named by a spec).
+
+    Raises
+    ------
+    ExperimentError
+        For an unknown name or an object that is not an :class:`Experiment`.
+    """
+    found = EXPERIMENTS.resolve(name)
+    if not isinstance(found, Experiment):
+        raise ExperimentError(f"{name!r} is not an Experiment (plantlab.experiments."
+                              "framework.Experiment)")
+    return found

@@ -8,7 +8,8 @@ with the excitation added to its output (SPEC §1; the same idea as the study's 
 ``u(t) = sat(kp (level(t) - y(t)) + e(t))``
 
 The recorded input is the input actually applied, so the data describe the plant, not the
-loop; the feedback only keeps the output inside the operating range.
+loop; the feedback only keeps the output inside the operating range. The loop is a
+:func:`plantlab.plants.rollout.rollout` of the plant under :class:`ExcitedLoop`.
 """
 
 from __future__ import annotations
@@ -17,13 +18,14 @@ import dataclasses
 from typing import Any
 
 import numpy as np
+
 from plantlab.identification.dataset import Dataset
 from plantlab.identification.errors import IdentificationError
 from plantlab.identification.excitation import BurstExcitation, burst_excitation
 from plantlab.identification.nnarx import NNARXModel
 from plantlab.plants.base import Plant
+from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import package_versions
-from tqdm.auto import tqdm
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,16 +65,9 @@ def collect(
     if samples < 10:
         raise IdentificationError(f"collect needs at least 10 samples, got {samples}")
     signal = _signal(samples, plant.dt, settings, seed)
-    u = np.empty(samples)
-    y = np.empty(samples)
-    y_now = plant.reset()[0]
-    for k in tqdm(range(samples), disable=not progress, desc=f"excite {plant.name}",
-                  unit="sample"):
-        y[k] = y_now
-        command = settings.kp * (signal.levels[k] - y_now) + signal.excitation[k]
-        y_next, applied, _ = plant.step([command])
-        u[k] = applied[0]
-        y_now = y_next[0]
+    loop = ExcitedLoop(settings.kp, signal, plant.dt)
+    traj = rollout(plant, loop, duration=samples * plant.dt, progress=progress)
+    u, y = traj.u_applied[:, 0], traj.output[:, 0]
     meta: dict[str, Any] = {
         "plant": plant.name,
         "plant_description": plant.describe(),
@@ -84,6 +79,38 @@ def collect(
         "versions": package_versions(),
     }
     return Dataset(u, y, plant.dt, meta)
+
+
+class ExcitedLoop:
+    """``u_k = kp (level_k - y_k) + e_k``: the collection loop as a rollout controller.
+
+    Parameters
+    ----------
+    kp : float
+        Stabilising proportional gain (input units per output unit).
+    signal : BurstExcitation
+        Set-point levels and the excitation, one value per sample.
+    dt : float
+        Sample time (s): sample ``k`` is the call at ``t = k dt``.
+    """
+
+    def __init__(self, kp: float, signal: BurstExcitation, dt: float) -> None:
+        self.kp, self.signal, self.dt = float(kp), signal, float(dt)
+        self.stats: dict[str, float] = {}
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """The loop's command at sample ``round(t / dt)``."""
+        k = int(round(t / self.dt))
+        return np.array([self.kp * (self.signal.levels[k] - y[0]) + self.signal.excitation[k]])
+
+    def state_feedback(self) -> None:
+        """None: the command is held over each sample."""
+
+    def describe(self) -> dict[str, Any]:
+        return {"controller": "excited-p-loop", "kp": self.kp}
 
 
 def _signal(samples: int, dt: float, settings: CollectionSettings, seed: int) -> BurstExcitation:

@@ -1,5 +1,7 @@
 """Errors for bad identification input."""
 
+from plantlab.errors import PlantlabError
 
-class IdentificationError(ValueError):
+
+class IdentificationError(PlantlabError):
     """Bad data, lags, scaling or model files (too short, NaN, mismatched shapes)."""

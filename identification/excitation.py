@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+
 from plantlab.identification.errors import IdentificationError
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from plantlab.identification.errors import IdentificationError
 from plantlab.plants.trajectory import load_arrays, package_versions, save_arrays
 

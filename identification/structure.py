@@ -14,18 +14,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from plantlab.identification.dataset import Dataset  # noqa: E402
-from plantlab.identification.errors import IdentificationError  # noqa: E402
-from plantlab.identification.nnarx import Lags  # noqa: E402
-from plantlab.identification.training import fit_nnarx  # noqa: E402
-from plantlab.identification.validation import nrmse, one_step  # noqa: E402
-from plantlab.plants.trajectory import atomic_write  # noqa: E402
-from tqdm.auto import tqdm  # noqa: E402
+from plantlab.identification.dataset import Dataset
+from plantlab.identification.errors import IdentificationError
+from plantlab.identification.nnarx import Lags
+from plantlab.identification.training import fit_nnarx
+from plantlab.identification.validation import nrmse, one_step
+from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.progress import progress as progress_bar
 
 
 # ---------------------------------------------------------------------- hidden units
@@ -47,7 +44,7 @@ def hidden_sweep(train: Dataset, test: Dataset, lags: Lags,
     if not hidden_units:
         raise IdentificationError("hidden_sweep needs at least one hidden-unit count")
     rows = []
-    for hidden in tqdm(hidden_units, disable=not progress, desc="hidden units"):
+    for hidden in progress_bar(hidden_units, enabled=progress, desc="hidden units"):
         result = fit_nnarx(train, lags, hidden, restarts=restarts, seed=seed, method=method,
                            **kw)
         model = result.model
@@ -81,8 +78,7 @@ def plot_sweep(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
     ax.legend(fontsize=8)
     fig.tight_layout()
     path = Path(path)
-    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
     return path
 
 

@@ -22,10 +22,11 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
 from plantlab.identification.dataset import Dataset
 from plantlab.identification.errors import IdentificationError
 from plantlab.identification.nnarx import Lags, NNARXModel, Scaling
-from tqdm.auto import tqdm
+from plantlab.plants.progress import progress as progress_bar
 
 LAMBDA_MAX = 1e7
 """``train_lm`` gives up (``stop_reason="lambda"``) once lambda exceeds this (as ``marq``)."""
@@ -176,7 +177,7 @@ def train_lm(model: NNARXModel, data: Dataset, *, weight_decay: float = 1e-4,
     pi = criterion(model, phi_n, target_n, weight_decay)
     pis, lams = [pi], [np.nan]
     stop, need_jacobian, pi_change = "max_iter", True, np.inf
-    with tqdm(total=max_iter, disable=not progress, desc="LM", unit="it") as bar:
+    with progress_bar(total=max_iter, enabled=progress, desc="LM", unit="it") as bar:
         while len(pis) <= max_iter:
             if need_jacobian:
                 jac = weight_jacobian(model, phi_n)
@@ -280,7 +281,7 @@ def train_torch(model: NNARXModel, data: Dataset, *, optimiser: str = "lbfgs",
     torch.set_num_threads(threads or saved_threads)
     start = time.perf_counter()
     try:
-        with tqdm(disable=not progress, desc=optimiser, unit="eval") as bar:
+        with progress_bar(enabled=progress, desc=optimiser, unit="eval") as bar:
             pis, iterations, stop = run(theta, objective, max_iter, lr, crit_term, grad_term,
                                         bar)
     finally:
@@ -293,7 +294,7 @@ def train_torch(model: NNARXModel, data: Dataset, *, optimiser: str = "lbfgs",
 
 
 def _run_lbfgs(theta: Any, objective: Callable[[Any], Any], max_iter: int, lr: float | None,
-               crit_term: float, grad_term: float, bar: tqdm) -> tuple[list[float], int, str]:
+               crit_term: float, grad_term: float, bar: Any) -> tuple[list[float], int, str]:
     import torch
 
     # max_eval allows a full strong-Wolfe search (25 evaluations) per iteration: max_iter binds.
@@ -320,7 +321,7 @@ def _run_lbfgs(theta: Any, objective: Callable[[Any], Any], max_iter: int, lr: f
 
 
 def _run_adam(theta: Any, objective: Callable[[Any], Any], max_iter: int, lr: float | None,
-              crit_term: float, grad_term: float, bar: tqdm) -> tuple[list[float], int, str]:
+              crit_term: float, grad_term: float, bar: Any) -> tuple[list[float], int, str]:
     import torch
 
     opt = torch.optim.Adam([theta], lr=lr or 0.01)
@@ -383,7 +384,7 @@ def fit_nnarx(data: Dataset, lags: Lags, hidden: int, *, restarts: int = 5, seed
     train = (functools.partial(train_lm, data=data, **kw) if method == "lm"
              else functools.partial(train_torch, data=data, optimiser=method, **kw))
     results = [train(NNARXModel.initial(lags, hidden, scaling, seed + i, meta))
-               for i in tqdm(range(restarts), disable=not progress, desc="restarts")]
+               for i in progress_bar(range(restarts), enabled=progress, desc="restarts")]
     best = dataclasses.replace(min(results, key=lambda r: r.criterion),
                                seconds=sum(r.seconds for r in results))
     best.model.metadata.update(

@@ -20,15 +20,12 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from plantlab.identification.dataset import Dataset  # noqa: E402
-from plantlab.identification.errors import IdentificationError  # noqa: E402
-from plantlab.identification.nnarx import NNARXModel  # noqa: E402
-from plantlab.plants.trajectory import atomic_write  # noqa: E402
+from plantlab.identification.dataset import Dataset
+from plantlab.identification.errors import IdentificationError
+from plantlab.identification.nnarx import NNARXModel
+from plantlab.plants.figures import plt, save_figure
 
 
 @dataclasses.dataclass(frozen=True)
@@ -219,6 +216,5 @@ def plot_validation(model: NNARXModel, data: Dataset, path: str | Path, k: int =
                  f"{model.metadata.get('plant') or 'validation'}")
     fig.tight_layout()
     path = Path(path)
-    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
     return path

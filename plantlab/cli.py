@@ -1,7 +1,10 @@
-"""The ``plantlab`` command line (contract in DESIGN.md).
+"""The ``plantlab`` command line: simulate plants under controllers, identify NNARX models,
+run the studies' experiments, render videos and run the benchmarks.
 
-Exit code 0 on success, 2 on bad input with a one-line reason on stderr; a failed
-command leaves no partial output.
+Exit codes: 0 on success; 2 on bad input (a :class:`plantlab.errors.PlantlabError`), with
+a one-line reason on stderr; 1 for anything else, which is a bug, with its traceback.
+Output paths are checked before any work starts, and a failed command leaves no partial
+output.
 """
 
 from __future__ import annotations
@@ -10,30 +13,33 @@ import argparse
 import json
 import math
 import sys
+import traceback
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from plantlab import plants  # sets MUJOCO_GL before mujoco is imported anywhere
+from plantlab import plants
 from plantlab.controllers import controller_names, make_controller
-from plantlab.controllers.registry import scenario
-from plantlab.experiments.output import staged_output
-from plantlab.experiments.registry import ROBUSTNESS, experiment_names, run_experiment
+from plantlab.errors import PlantlabError
+from plantlab.experiments.framework import run_experiment
+from plantlab.experiments.registry import experiment, experiment_names
+from plantlab.plants.metrics import tracking_summary
+from plantlab.plants.outputs import check_output_file, staged_output
 from plantlab.plants.plotting import plot_response
-from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory, write_json
 from plantlab.plants.video import write_video
+from plantlab.studies import scenario
 
 SUITES = ("plants", "identification", "nngpc", "adp", "enmpc")
 
 
-class UsageError(ValueError):
+class UsageError(PlantlabError):
     """Bad command-line input."""
 
 
 def _value(text: str) -> Any:
-    """Parse ``1.5``, ``1,2,3`` (a list) or leave a string (a path)."""
+    """Parse ``1.5``, ``1,2,3`` (a list), ``true``/``false`` or leave a string (a path)."""
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
     parts = text.split(",")
     try:
         values = [float(p) for p in parts]
@@ -41,25 +47,30 @@ def _value(text: str) -> Any:
         return text
     if any(math.isnan(v) or math.isinf(v) for v in values):
         raise UsageError(f"value {text!r} is not finite")
+    values = [int(v) if p.strip().lstrip("+-").isdigit() else v for p, v in zip(parts, values,
+                                                                                strict=True)]
     return values[0] if len(values) == 1 else values
 
 
-def parse_settings(items: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Split ``key=value`` items into plant and ``ctrl.``-prefixed controller settings."""
-    plant_kw: dict[str, Any] = {}
-    ctrl_kw: dict[str, Any] = {}
+def _pairs(items: list[str]) -> dict[str, Any]:
+    """``key=value`` items as a dict (values parsed by :func:`_value`)."""
+    out: dict[str, Any] = {}
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or not key:
             raise UsageError(f"--set expects key=value, got {item!r}")
-        value = _value(text)
-        if key.startswith("ctrl."):
-            ctrl_kw[key[5:]] = value
-        else:
-            if key == "substeps":
-                value = int(value)
-            plant_kw[key] = value
-    return plant_kw, ctrl_kw
+        out[key] = _value(text)
+    return out
+
+
+def parse_settings(items: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split ``key=value`` items into plant and ``ctrl.``-prefixed controller settings."""
+    pairs = _pairs(items)
+    ctrl = {k[5:]: v for k, v in pairs.items() if k.startswith("ctrl.")}
+    plant = {k: v for k, v in pairs.items() if not k.startswith("ctrl.")}
+    if "substeps" in plant:
+        plant["substeps"] = int(plant["substeps"])
+    return plant, ctrl
 
 
 def cmd_list(args: argparse.Namespace) -> None:
@@ -67,54 +78,38 @@ def cmd_list(args: argparse.Namespace) -> None:
                "experiments": experiment_names()}
     if args.json:
         print(json.dumps(listing))
-    else:
-        for key, names in listing.items():
-            print(f"{key}: {', '.join(names)}")
+        return
+    for key, names in listing.items():
+        print(f"{key}: {', '.join(names)}")
 
 
 def cmd_simulate(args: argparse.Namespace) -> None:
     plant_kw, ctrl_kw = parse_settings(args.set or [])
-    if args.video and not args.video.endswith(".mp4"):
-        raise UsageError(f"--video must name an .mp4 file, got {args.video!r}")
-    if not (math.isfinite(args.duration) and args.duration > 0):
+    if args.video:
+        check_output_file(args.video, ".mp4")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UsageError(f"--duration must be a positive number of seconds, got {args.duration}")
-    plant = plants.make(args.plant, seed=args.seed, **plant_kw)
-    controller = make_controller(args.controller, plant, **ctrl_kw)
-    reference, x0 = scenario(plant)
-    traj = rollout(plant, controller, reference, args.duration, x0,
-                   metadata={"seed": args.seed, "command": sys.argv[1:]})
     with staged_output(args.out) as tmp:
+        plant = plants.make(args.plant, seed=args.seed, **plant_kw)
+        task = scenario(plant)
+        controller = make_controller(args.controller, plant, task.reference, **ctrl_kw)
+        traj = task.run(plant, controller, duration=args.duration or task.duration,
+                        metadata={"seed": args.seed, "command": sys.argv[1:]})
         traj.save(tmp / "trajectory.npz")
         plot_response(traj, tmp / "response.png")
-        write_json(tmp / "metrics.json", _trajectory_metrics(traj))
+        write_json(tmp / "metrics.json", {
+            "plant": plant.name, "controller": traj.metadata["controller"]["controller"],
+            "duration_s": traj.metadata["duration"], "seed": args.seed,
+            **tracking_summary(traj)})
         if args.video:
-            video = Path(args.video)
-            write_video(plant, traj, video, fps=args.fps)
+            write_video(plant, traj, args.video, fps=args.fps, progress=True)
     print(f"wrote {Path(args.out) / 'trajectory.npz'}"
           + (f" and {args.video}" if args.video else ""))
 
 
-def _trajectory_metrics(traj: Trajectory) -> dict[str, Any]:
-    """Tracking errors, input use and solve times of a simulate run."""
-    err = traj.output - traj.reference
-    names = traj.metadata["plant"]["outputs"]
-    solve = traj.stats.get("solve_ms")
-    return {
-        "plant": traj.metadata["plant"]["plant"],
-        "controller": traj.metadata["controller"]["controller"],
-        "duration_s": traj.metadata["duration"],
-        "rms_error": dict(zip(names, np.sqrt((err**2).mean(axis=0)).tolist(), strict=True)),
-        "max_abs_error": dict(zip(names, np.abs(err).max(axis=0).tolist(), strict=True)),
-        "final_error": dict(zip(names, err[-1].tolist(), strict=True)),
-        "max_abs_input": np.abs(traj.u_applied).max(axis=0).tolist(),
-        "saturated_samples": int(traj.saturated.any(axis=1).sum()),
-        "solve_ms_median": None if solve is None else float(np.median(solve)),
-    }
-
-
 def cmd_identify(args: argparse.Namespace) -> None:
-    from plantlab.experiments.identify import identify
     from plantlab.identification.nnarx import Lags
+    from plantlab.identification.pipeline import identify
 
     lags = Lags.parse(args.lags)
     sweep = tuple(int(v) for v in args.sweep.split(",")) if args.sweep else ()
@@ -129,32 +124,28 @@ def cmd_identify(args: argparse.Namespace) -> None:
 
 
 def cmd_video(args: argparse.Namespace) -> None:
+    check_output_file(args.out, ".mp4")
     traj = Trajectory.load(args.trajectory)
     meta = traj.metadata["plant"]
-    plant = plants.make(meta["plant"], dt=meta["dt"], substeps=meta["substeps"], **{
-        k: v for k, v in meta["params"].items()})
-    if not args.out.endswith(".mp4"):
-        raise UsageError(f"--out must name an .mp4 file, got {args.out!r}")
+    plant = plants.make(meta["plant"], dt=meta["dt"], substeps=meta["substeps"],
+                        **meta["params"])
     write_video(plant, traj, args.out, fps=args.fps, width=args.width, height=args.height,
                 progress=True)
     print(f"wrote {args.out}")
 
 
 def cmd_run(args: argparse.Namespace) -> None:
-    if args.experiment not in experiment_names():
-        raise UsageError(f"unknown experiment {args.experiment!r}; known: "
-                         f"{', '.join(experiment_names())}")
-    robustness = getattr(args, "robustness", False)
-    if robustness and args.experiment not in ROBUSTNESS:
-        raise UsageError(f"experiment {args.experiment} has no --robustness study")
-    with staged_output(args.out) as tmp:
-        result = run_experiment(args.experiment, tmp, quick=args.quick, seed=args.seed,
-                                robustness=robustness)
-    print(json.dumps(result["metrics"], indent=2))
+    found = experiment(args.experiment)
+    overrides = _pairs(args.set or [])
+    if getattr(args, "robustness", False):
+        overrides["robustness"] = True
+    record = run_experiment(found, args.out, quick=args.quick, seed=args.seed,
+                            overrides=overrides, command=sys.argv[1:])
+    print(json.dumps(record["metrics"], indent=2))
 
 
 def cmd_demo(args: argparse.Namespace) -> None:
-    args.experiment = "pneumatic-nngpc"
+    args.experiment, args.set = "pneumatic-nngpc", []
     print("plantlab demo: the pneumatic servo study (SPEC §1): excite the MuJoCo plant, "
           "identify NNARX(4,4,1), drive it with NN predictive control")
     cmd_run(args)
@@ -172,82 +163,98 @@ def cmd_bench(args: argparse.Namespace) -> None:
                plants=args.plant)
 
 
+def _names(kind: str, names: list[str], spec: bool = True) -> str:
+    tail = " (or a package.module:Name spec)" if spec else ""
+    return f"{kind}: {', '.join(names)}{tail}"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="plantlab", description=__doc__.splitlines()[0])
+    formatter = argparse.ArgumentDefaultsHelpFormatter
+    parser = argparse.ArgumentParser(prog="plantlab", description=__doc__.split("\n\n")[0],
+                                     formatter_class=formatter)
     sub = parser.add_subparsers(dest="command", required=True)
+    plant_help = _names("plant", plants.plant_names())
+    experiment_help = _names("experiment", experiment_names())
 
-    p = sub.add_parser("list", help="plants, controllers and experiments")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_list)
+    def command(name: str, help_text: str, func: Any) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text, description=help_text,
+                           formatter_class=formatter)
+        p.set_defaults(func=func)
+        return p
 
-    p = sub.add_parser("simulate", help="closed-loop run of a plant with a controller")
-    p.add_argument("plant")
-    p.add_argument("--controller", default="baseline")
+    p = command("list", "plants, controllers and experiments", cmd_list)
+    p.add_argument("--json", action="store_true", help="one JSON object")
+
+    p = command("simulate", "closed-loop run of a plant with a controller", cmd_simulate)
+    p.add_argument("plant", help=plant_help)
+    p.add_argument("--controller", default="baseline",
+                   help=_names("controller", controller_names()))
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="plant parameter (e.g. load_mass=12) or ctrl.NAME=VALUE")
-    p.add_argument("--duration", type=float, default=10.0)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--video", metavar="FILE.mp4")
-    p.add_argument("--fps", type=float, default=30.0)
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=cmd_simulate)
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated seconds (default: the scenario's, 10 s for most plants)")
+    p.add_argument("--seed", type=int, default=0, help="measurement-noise seed")
+    p.add_argument("--video", metavar="FILE.mp4", help="also render an MP4")
+    p.add_argument("--fps", type=float, default=30.0, help="video frames per second")
+    p.add_argument("--out", required=True, help="output folder")
 
-    p = sub.add_parser("identify", help="excite a plant, fit an NNARX model, validate it")
-    p.add_argument("plant")
+    p = command("identify", "excite a plant, fit an NNARX model, validate it", cmd_identify)
+    p.add_argument("plant", help=plant_help + "; single-input single-output only")
     p.add_argument("--samples", type=int, default=3000, help="per dataset (train, validation)")
-    p.add_argument("--hidden", type=int, default=12)
+    p.add_argument("--hidden", type=int, default=12, help="hidden units")
     p.add_argument("--lags", default="4,4,1", help="n,m,d")
-    p.add_argument("--restarts", type=int, default=5)
+    p.add_argument("--restarts", type=int, default=5, help="Levenberg-Marquardt restarts")
     p.add_argument("--sweep", help="hidden-unit counts to compare, e.g. 2,4,6,8,12,16")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=cmd_identify)
+    p.add_argument("--out", required=True, help="output folder")
 
-    p = sub.add_parser("video", help="render a saved trajectory to MP4")
-    p.add_argument("trajectory")
-    p.add_argument("--out", required=True)
+    p = command("video", "render a saved trajectory to MP4", cmd_video)
+    p.add_argument("trajectory", help="a trajectory.npz written by plantlab")
+    p.add_argument("--out", required=True, help="the .mp4 to write")
     p.add_argument("--fps", type=float, default=30.0)
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
-    p.set_defaults(func=cmd_video)
 
-    p = sub.add_parser("run", help="run a registered experiment")
-    p.add_argument("experiment")
-    p.add_argument("--quick", action="store_true")
+    p = command("run", "run a registered experiment", cmd_run)
+    p.add_argument("experiment", help=experiment_help)
+    p.add_argument("--quick", action="store_true", help="a small, fast subset")
     p.add_argument("--robustness", action="store_true",
-                   help="add the robustness study (rehab-arm)")
+                   help="add the robustness study (experiments with a robustness setting)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="an experiment setting (see its metrics.json 'settings')")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=cmd_run)
+    p.add_argument("--out", required=True, help="output folder")
 
-    p = sub.add_parser("demo", help="the main job")
-    p.add_argument("--out", default="runs/demo")
-    p.add_argument("--quick", action="store_true")
+    p = command("demo", "the main job: the pneumatic servo study end to end", cmd_demo)
+    p.add_argument("--out", default="runs/demo", help="output folder")
+    p.add_argument("--quick", action="store_true", help="a small, fast subset")
     p.add_argument("--seed", type=int, default=0)
-    p.set_defaults(func=cmd_demo)
 
-    p = sub.add_parser("bench", help="speed benchmarks (table or --json)")
-    p.add_argument("--quick", action="store_true")
-    p.add_argument("--json", action="store_true")
+    p = command("bench", "speed benchmarks against peers (table or --json)", cmd_bench)
+    p.add_argument("--quick", action="store_true", help="fewer repetitions")
+    p.add_argument("--json", action="store_true", help="rows as one JSON list")
     p.add_argument("--suite", action="append", choices=SUITES,
                    help="only these suites (default: all)")
     p.add_argument("--plant", action="append", help="plants suite: only these plants")
-    p.set_defaults(func=cmd_bench)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    """Run the command line; return the exit code (module docstring)."""
     try:
+        parser = build_parser()
         args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse already printed its reason
+    except SystemExit as exc:  # argparse printed its reason (or --help)
         return 2 if exc.code else 0
     try:
         args.func(args)
-    except (ValueError, FileNotFoundError, KeyError) as exc:
+    except PlantlabError as exc:
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         print(f"plantlab {args.command}: error: {reason}", file=sys.stderr)
         return 2
+    except Exception:  # a bug: show where
+        traceback.print_exc()
+        return 1
     return 0
 
 

@@ -15,7 +15,8 @@ from collections.abc import Sequence
 
 import mujoco
 import numpy as np
-from plantlab.plants.base import JointStatePlant, Signal
+
+from plantlab.plants.base import JointStatePlant, ModelKinematicsPlant, Signal
 from plantlab.plants.errors import PlantError
 from plantlab.plants.rigid_body import RigidBodyModel
 
@@ -52,6 +53,13 @@ class RehabArm(JointStatePlant):
     disturbance_signal = Signal(("force_x", "force_z"), ("N", "N"))
     default_dt = 0.005
     default_substeps = 5
+    baseline = "pd"
+    #: joint PD (joint 1, joint 2; N m/rad, N m s/rad): on the rehabilitation task with the
+    #: interaction force its RMS torque is within 5 % of computed torque's (the effort is
+    #: mostly gravity) and ``Kd2 dt / min eig M`` stays well inside the 5 ms sample's limit;
+    #: LQR at the hanging-down origin on [q1, q2, q1', q2'] and the two torques
+    controller_defaults = {"pd": {"kp": (100.0, 30.0), "kd": (10.0, 2.0)},
+                           "lqr": {"q": (100.0, 100.0, 1.0, 1.0), "r": (1e-3, 1e-3)}}
 
     @classmethod
     def _validate_params(cls, params: ArmParams) -> None:
@@ -106,12 +114,12 @@ class RehabArm(JointStatePlant):
             self._rigid_body = RigidBodyModel.from_spec(self.spec, "end_effector", plane=(0, 2))
         return self._rigid_body
 
-    def _advance(self, nstep: int) -> None:
+    def _advance(self) -> None:
         if not self._w.any():  # no interaction force: one call for all substeps
             self.data.qfrc_applied[:] = 0.0
-            mujoco.mj_step(self.model, self.data, nstep=nstep)
+            mujoco.mj_step(self.model, self.data, nstep=self.substeps)
             return
-        for _ in range(nstep):
+        for _ in range(self.substeps):
             self.data.qfrc_applied[:] = self._disturbance_qfrc(self._w)
             mujoco.mj_step(self.model, self.data)
 
@@ -152,7 +160,7 @@ def study_terms(params: ArmParams, q: np.ndarray, v: np.ndarray
             np.array([[j11, j12], [j21, j22]]))
 
 
-class NominalRehabArm(RehabArm):
+class NominalRehabArm(ModelKinematicsPlant, RehabArm):
     """Paper mode: the study's closed-form equations instead of MuJoCo's physics.
 
     ``M q'' + C q' + G = tau - J' f`` (:func:`study_terms`, plus the optional viscous
@@ -163,7 +171,6 @@ class NominalRehabArm(RehabArm):
     """
 
     name = "arm-nominal"
-    python_dynamics = True
     default_substeps = 1  # RK4 at the 5 ms sample: smooth closed-form dynamics
 
     def _acceleration(self, x: np.ndarray, tau: Sequence[float], f: Sequence[float]
@@ -178,17 +185,7 @@ class NominalRehabArm(RehabArm):
         det = m11 * m22 - m12 * m12  # M is symmetric positive definite: Cramer's rule
         return np.array([v1, v2, (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
 
-    def _advance(self, nstep: int) -> None:
-        h = float(self.model.opt.timestep)
+    def _advance(self) -> None:
         tau = [float(v) for v in self.data.ctrl[self._actuator_ids]]
         f = [float(v) for v in self._w]
-        x = self.state()
-        for _ in range(nstep):
-            k1 = self._acceleration(x, tau, f)
-            k2 = self._acceleration(x + 0.5 * h * k1, tau, f)
-            k3 = self._acceleration(x + 0.5 * h * k2, tau, f)
-            k4 = self._acceleration(x + h * k3, tau, f)
-            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self._write_state(x)
-        self.data.time += nstep * h
-        mujoco.mj_forward(self.model, self.data)
+        self.integrate(lambda x: self._acceleration(x, tau, f))

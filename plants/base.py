@@ -1,10 +1,14 @@
-"""The :class:`Plant` base class: a MuJoCo model sampled with a zero-order hold.
+"""Plant base classes: :class:`SampledPlant` (any sampled system) and :class:`Plant` (a
+MuJoCo model sampled with a zero-order hold).
 
-A plant owns its MJCF model, sample time and physics substeps, the named state,
-input, output and disturbance vectors, input limits (reported, never silently
-clipped: the applied input and a saturation flag are returned by :meth:`Plant.step`),
-physical parameter overrides applied through :class:`mujoco.MjSpec`, seeded
-measurement noise, and, where a study has one, its nominal model.
+A plant owns its sample time, the named state, input, output and disturbance vectors,
+input limits (reported, never silently clipped: the applied input and a saturation flag
+are returned by :meth:`SampledPlant.step`) and seeded measurement noise. A MuJoCo
+:class:`Plant` adds its MJCF model and physics substeps, physical parameter overrides
+applied through :class:`mujoco.MjSpec`, a linearisation and, where it has one, its
+nominal model. A plant declares its baseline controller, per-controller default
+parameters and a default scenario (:attr:`SampledPlant.baseline`,
+:attr:`SampledPlant.controller_defaults`, :meth:`SampledPlant.default_scenario`).
 """
 
 from __future__ import annotations
@@ -16,10 +20,12 @@ from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
-from plantlab.plants.errors import PlantError, check_finite
-from plantlab.plants.nominal import ControlAffineModel
 
 from plantlab import mjcf
+from plantlab.plants.errors import PlantError, check_finite
+from plantlab.plants.integrators import RightHandSide, rk4, zoh
+from plantlab.plants.nominal import ControlAffineModel
+from plantlab.plants.rollout import Scenario
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,7 +37,7 @@ class Signal:
 
     def __post_init__(self) -> None:
         if len(self.names) != len(self.units):
-            raise ValueError("names and units differ in length")
+            raise PlantError("names and units differ in length")
 
     def __len__(self) -> int:
         return len(self.names)
@@ -59,7 +65,240 @@ class _CheckedSpec:
         return lookup
 
 
-class Plant:
+class SampledPlant:
+    """A system sampled at ``dt`` with a zero-order hold: what :func:`rollout` drives.
+
+    Holds the named signals, input limits (reported, never clipped silently), seeded
+    measurement noise and the validated :meth:`step`. Subclasses set the signals and
+    implement :meth:`state`, :meth:`_write_state`, :meth:`output`, :meth:`positions`,
+    :meth:`_input_limits`, :meth:`_apply_input` and :meth:`_advance`; :meth:`reset`
+    calls :meth:`_restart` first.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time in seconds.
+    noise_std : float or array_like, optional
+        Standard deviation of additive Gaussian measurement noise per output.
+    seed : int, optional
+        Seed of the measurement-noise generator.
+    """
+
+    name: ClassVar[str]
+    state_signal: Signal
+    input_signal: Signal
+    output_signal: Signal
+    disturbance_signal: Signal
+    #: name of the controller ``make_controller("baseline", plant)`` builds (``None``: none)
+    baseline: ClassVar[str | None] = None
+    #: default parameters per controller name, e.g. ``{"pid": {"kp": 40.0}}``
+    controller_defaults: ClassVar[dict[str, dict[str, Any]]] = {}
+    #: True when the plant evaluates the control law at every integrator stage (rollout
+    #: then passes the controller's state-feedback law to :meth:`step`)
+    continuous_law: bool = False
+
+    def __init__(self, dt: float, noise_std: float | Sequence[float] = 0.0,
+                 seed: int | None = None) -> None:
+        self.dt = float(dt)
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise PlantError(f"{self.name}: dt must be a positive number of seconds, got {dt!r}")
+        try:
+            self.noise_std = np.broadcast_to(
+                np.asarray(noise_std, dtype=float), (len(self.output_signal),)
+            ).copy()
+        except ValueError as exc:
+            raise PlantError(
+                f"{self.name}: noise_std must be a scalar or {len(self.output_signal)} values"
+            ) from exc
+        if np.any(self.noise_std < 0) or not np.all(np.isfinite(self.noise_std)):
+            raise PlantError(f"{self.name}: noise_std must be finite and >= 0")
+        self._noisy = bool(np.any(self.noise_std > 0))
+        self.seed = seed
+        self._rng = np.random.default_rng(seed)
+        self._w = np.zeros(self.nw)
+        self.stats: dict[str, float] = {}
+
+    # ------------------------------------------------------------------- interface
+    @property
+    def nx(self) -> int:
+        return len(self.state_signal)
+
+    @property
+    def nu(self) -> int:
+        return len(self.input_signal)
+
+    @property
+    def ny(self) -> int:
+        return len(self.output_signal)
+
+    @property
+    def nw(self) -> int:
+        return len(self.disturbance_signal)
+
+    @property
+    def time(self) -> float:
+        """Simulated time in seconds since the last reset."""
+        raise NotImplementedError
+
+    def _input_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(u_min, u_max)``."""
+        raise NotImplementedError
+
+    @property
+    def u_min(self) -> np.ndarray:
+        """Lower input limits."""
+        return self._limits[0].copy()
+
+    @property
+    def u_max(self) -> np.ndarray:
+        """Upper input limits."""
+        return self._limits[1].copy()
+
+    @property
+    def nominal(self) -> ControlAffineModel | None:
+        """The study's nominal model ``x' = f(x) + g(x) u``, or ``None``."""
+        return None
+
+    def default_state(self) -> np.ndarray:
+        """The state :meth:`reset` starts from when given none."""
+        return np.zeros(self.nx)
+
+    def default_scenario(self) -> Scenario:
+        """What ``plantlab simulate`` runs when nothing else is given: the default state,
+        a zero reference, 10 s (override to exercise the plant; a study may declare
+        its own task for the plant instead, see :mod:`plantlab.studies`)."""
+        return Scenario(x0=self.default_state())
+
+    def reset(self, x0: Sequence[float] | None = None) -> np.ndarray:
+        """Reset time, dynamics and noise generator; return the first measurement."""
+        self._restart()
+        self._rng = np.random.default_rng(self.seed)
+        self.stats = {}
+        self.set_state(self.default_state() if x0 is None else x0)
+        return self.measure()
+
+    def _restart(self) -> None:
+        """Reset time and any internal dynamics before :meth:`reset` sets the state."""
+
+    def set_state(self, x: Sequence[float]) -> None:
+        """Set the declared state vector (validated)."""
+        self._write_state(self._check_vector(x, self.nx, "state"))
+
+    def state(self) -> np.ndarray:
+        """The declared state vector (see ``state_signal``)."""
+        raise NotImplementedError
+
+    def _write_state(self, x: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def output(self) -> np.ndarray:
+        """Noise-free output vector."""
+        raise NotImplementedError
+
+    def positions(self) -> np.ndarray:
+        """Positions recorded in trajectories for video (MuJoCo ``qpos``; empty if none)."""
+        return np.zeros(0)
+
+    def measure(self) -> np.ndarray:
+        """Output vector plus the seeded measurement noise."""
+        y = self.output()
+        if self._noisy:
+            y = y + self.noise_std * self._rng.standard_normal(self.ny)
+        return y
+
+    def saturate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the input the plant can apply and a per-input saturation flag.
+
+        ``u`` has shape ``(..., nu)``; leading axes are a batch.
+        """
+        applied = np.minimum(np.maximum(u, self._limits[0]), self._limits[1])
+        return applied, applied != u
+
+    def step(
+        self, u: Sequence[float], w: Sequence[float] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Hold ``u`` (and disturbance ``w``) for one sample; advance the dynamics.
+
+        Returns
+        -------
+        y : ndarray, shape (ny,)
+            Measurement at the end of the sample.
+        u_applied : ndarray, shape (nu,)
+            The input actually applied (``u`` saturated to the plant's limits).
+        saturated : ndarray of bool, shape (nu,)
+            Which inputs were saturated.
+
+        Raises
+        ------
+        PlantError
+            If ``u`` or ``w`` has the wrong shape or is not finite; the plant is untouched.
+        """
+        u = self._check_vector(u, self.nu, "input")
+        w = self._w * 0.0 if w is None else self._check_vector(w, self.nw, "disturbance")
+        applied, saturated = self.saturate(u)
+        self._apply_input(applied)
+        self._w = w
+        self._advance()
+        if not np.isfinite(self.state()).all():
+            raise PlantError(f"{self.name}: simulation diverged at t={self.time:.4f} s")
+        return self.measure(), applied, saturated
+
+    def _apply_input(self, u: np.ndarray) -> None:
+        """Hold the (saturated) input for the coming sample."""
+        raise NotImplementedError
+
+    def _advance(self) -> None:
+        """Advance the dynamics by one sample with the held input and disturbance."""
+        raise NotImplementedError
+
+    def linearize(self, x_eq: Sequence[float], u_eq: Sequence[float]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """Sample-time Jacobians ``(A, B)`` of the declared state at ``(x_eq, u_eq)``:
+        the zero-order-hold discretisation of the nominal model's linearisation.
+
+        Raises
+        ------
+        PlantError
+            If the plant has no nominal model on its full declared state.
+        """
+        model = self.nominal
+        if model is None or model.state_names != self.state_signal.names:
+            raise PlantError(f"{self.name}: no model of the declared state to linearise")
+        a, b = model.linearize(np.asarray(x_eq, float), np.asarray(u_eq, float))
+        return zoh(a, b, self.dt)
+
+    def _check_vector(self, v: Sequence[float], n: int, what: str) -> np.ndarray:
+        if isinstance(v, np.ndarray) and v.shape == (n,) and v.dtype == np.float64:
+            if not np.isfinite(v).all():
+                check_finite(v, f"{self.name}: {what}")
+            return v.copy()
+        try:
+            arr = np.array(v, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise PlantError(f"{self.name}: {what} must be numeric: {exc}") from exc
+        if arr.shape != (n,):
+            raise PlantError(f"{self.name}: {what} must have shape ({n},), got {np.shape(v)}")
+        check_finite(arr, f"{self.name}: {what}")
+        return arr
+
+    # ------------------------------------------------------------------- metadata
+    def describe(self) -> dict[str, Any]:
+        """Plant name, sample time and signal names (JSON-serialisable)."""
+        return {
+            "plant": self.name,
+            "dt": self.dt,
+            "noise_std": self.noise_std.tolist(),
+            "seed": self.seed,
+            "states": list(self.state_signal.names),
+            "inputs": list(self.input_signal.names),
+            "outputs": list(self.output_signal.names),
+            "disturbances": list(self.disturbance_signal.names),
+            "u_min": self.u_min.tolist(),
+            "u_max": self.u_max.tolist(),
+        }
+
+
+class Plant(SampledPlant):
     """A MuJoCo plant sampled at ``dt`` with ``substeps`` physics steps per sample.
 
     Subclasses declare the class attributes below, a frozen ``Params`` dataclass of
@@ -86,7 +325,6 @@ class Plant:
         Overrides of fields of ``Params`` (e.g. ``load_mass=12.0``).
     """
 
-    name: ClassVar[str]
     xml_file: ClassVar[str]
     state_signal: ClassVar[Signal]
     input_signal: ClassVar[Signal]
@@ -111,9 +349,7 @@ class Plant:
         mjcf_path: str | Path | None = None,
         **params: float,
     ) -> None:
-        self.dt = float(self.default_dt if dt is None else dt)
-        if not (np.isfinite(self.dt) and self.dt > 0):
-            raise PlantError(f"{self.name}: dt must be a positive number of seconds, got {dt!r}")
+        super().__init__(self.default_dt if dt is None else dt, noise_std, seed)
         substeps = self.default_substeps if substeps is None else substeps
         if not (float(substeps) == int(substeps) >= 1):
             raise PlantError(f"{self.name}: substeps must be an integer >= 1, got {substeps!r}")
@@ -128,19 +364,6 @@ class Plant:
             raise PlantError(f"{self.name}: cannot compile {self.mjcf_path}: {exc}") from exc
         self.model.opt.timestep = self.dt / self.substeps
         self.data = mujoco.MjData(self.model)
-        try:
-            self.noise_std = np.broadcast_to(
-                np.asarray(noise_std, dtype=float), (len(self.output_signal),)
-            ).copy()
-        except ValueError as exc:
-            raise PlantError(
-                f"{self.name}: noise_std must be a scalar or {len(self.output_signal)} values"
-            ) from exc
-        if np.any(self.noise_std < 0) or not np.all(np.isfinite(self.noise_std)):
-            raise PlantError(f"{self.name}: noise_std must be finite and >= 0")
-        self._noisy = bool(np.any(self.noise_std > 0))
-        self.seed = seed
-        self._rng = np.random.default_rng(seed)
         self._actuator_ids = self._ids(mujoco.mjtObj.mjOBJ_ACTUATOR, self.actuator_names())
         self._disturbance_dofs = np.array(
             [
@@ -150,7 +373,6 @@ class Plant:
             dtype=int,
         )
         self._qfrc = np.zeros(self.model.nv)
-        self._w = np.zeros(self.nw)
         self._limits = self._input_limits()
         self._setup()
         self.reset()
@@ -210,22 +432,6 @@ class Plant:
 
     # ------------------------------------------------------------------- interface
     @property
-    def nx(self) -> int:
-        return len(self.state_signal)
-
-    @property
-    def nu(self) -> int:
-        return len(self.input_signal)
-
-    @property
-    def ny(self) -> int:
-        return len(self.output_signal)
-
-    @property
-    def nw(self) -> int:
-        return len(self.disturbance_signal)
-
-    @property
     def time(self) -> float:
         """Simulated time in seconds since the last reset."""
         return float(self.data.time)
@@ -234,21 +440,6 @@ class Plant:
         """``(u_min, u_max)``; default: the driven actuators' ``ctrlrange``."""
         ranges = self.model.actuator_ctrlrange[self._actuator_ids]
         return ranges[:, 0].copy(), ranges[:, 1].copy()
-
-    @property
-    def u_min(self) -> np.ndarray:
-        """Lower input limits."""
-        return self._limits[0].copy()
-
-    @property
-    def u_max(self) -> np.ndarray:
-        """Upper input limits."""
-        return self._limits[1].copy()
-
-    @property
-    def nominal(self) -> ControlAffineModel | None:
-        """The study's nominal model ``x' = f(x) + g(x) u``, or ``None``."""
-        return None
 
     def physics_selection(self) -> np.ndarray | None:
         """Matrix ``S`` with ``state() == S @ [qpos, qvel]``, or ``None`` if there is none.
@@ -274,90 +465,34 @@ class Plant:
         mujoco.mj_forward(self.model, self.data)
         return select if linear else None
 
-    def default_state(self) -> np.ndarray:
-        """The state :meth:`reset` starts from when given none."""
-        return np.zeros(self.nx)
-
-    def reset(self, x0: Sequence[float] | None = None) -> np.ndarray:
-        """Reset time, physics and noise generator; return the first measurement."""
+    def _restart(self) -> None:
         mujoco.mj_resetData(self.model, self.data)
-        self._rng = np.random.default_rng(self.seed)
-        self.set_state(self.default_state() if x0 is None else x0)
-        return self.measure()
 
     def set_state(self, x: Sequence[float]) -> None:
         """Set the declared state vector (validated) and recompute derived quantities."""
-        x = self._check_vector(x, self.nx, "state")
-        self._write_state(x)
+        super().set_state(x)
         mujoco.mj_forward(self.model, self.data)
-
-    def state(self) -> np.ndarray:
-        """The declared state vector (see ``state_signal``)."""
-        raise NotImplementedError
-
-    def _write_state(self, x: np.ndarray) -> None:
-        raise NotImplementedError
-
-    def output(self) -> np.ndarray:
-        """Noise-free output vector."""
-        raise NotImplementedError
 
     def positions(self) -> np.ndarray:
         """MuJoCo ``qpos`` (recorded in trajectories for video)."""
         return self.data.qpos.copy()
 
-    def measure(self) -> np.ndarray:
-        """Output vector plus the seeded measurement noise."""
-        y = self.output()
-        if self._noisy:
-            y = y + self.noise_std * self._rng.standard_normal(self.ny)
-        return y
-
-    def saturate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return the input the plant can apply and a per-input saturation flag.
-
-        ``u`` has shape ``(..., nu)``; leading axes are a batch.
-        """
-        applied = np.minimum(np.maximum(u, self._limits[0]), self._limits[1])
-        return applied, applied != u
-
-    def step(
-        self, u: Sequence[float], w: Sequence[float] | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Hold ``u`` (and disturbance ``w``) for one sample; advance the physics.
-
-        Returns
-        -------
-        y : ndarray, shape (ny,)
-            Measurement at the end of the sample.
-        u_applied : ndarray, shape (nu,)
-            The input actually applied (``u`` saturated to the plant's limits).
-        saturated : ndarray of bool, shape (nu,)
-            Which inputs were saturated.
-
-        Raises
-        ------
-        PlantError
-            If ``u`` or ``w`` has the wrong shape or is not finite; the plant is untouched.
-        """
-        u = self._check_vector(u, self.nu, "input")
-        w = self._w * 0.0 if w is None else self._check_vector(w, self.nw, "disturbance")
-        applied, saturated = self.saturate(u)
-        self._apply_input(applied)
-        self._w = w
-        self._advance(self.substeps)
-        if not np.isfinite(self.state()).all():
-            raise PlantError(f"{self.name}: simulation diverged at t={self.time:.4f} s")
-        return self.measure(), applied, saturated
+    def control_vector(self, u: Sequence[float]) -> np.ndarray:
+        """MuJoCo's ``ctrl`` while ``u`` (saturated) is held: what a sample applies."""
+        saved = self.data.ctrl.copy()
+        self._apply_input(self.saturate(np.asarray(u, float))[0])
+        ctrl = self.data.ctrl.copy()
+        self.data.ctrl[:] = saved
+        return ctrl
 
     def _apply_input(self, u: np.ndarray) -> None:
         """Write the (saturated) input to the model (default: actuator ``ctrl``)."""
         self.data.ctrl[self._actuator_ids] = u
 
-    def _advance(self, nstep: int) -> None:
-        """Advance the physics ``nstep`` substeps with the current ctrl and disturbance."""
+    def _advance(self) -> None:
+        """Advance the physics one sample (``substeps`` steps) with the held input."""
         self.data.qfrc_applied[:] = self._disturbance_qfrc(self._w)
-        mujoco.mj_step(self.model, self.data, nstep=nstep)
+        mujoco.mj_step(self.model, self.data, nstep=self.substeps)
 
     def _disturbance_qfrc(self, w: np.ndarray) -> np.ndarray:
         """Map the disturbance vector to generalised forces (default: onto joints)."""
@@ -365,38 +500,63 @@ class Plant:
         self._qfrc[self._disturbance_dofs] = w
         return self._qfrc
 
-    def _check_vector(self, v: Sequence[float], n: int, what: str) -> np.ndarray:
-        if isinstance(v, np.ndarray) and v.shape == (n,) and v.dtype == np.float64:
-            if not np.isfinite(v).all():
-                check_finite(v, f"{self.name}: {what}")
-            return v.copy()
-        try:
-            arr = np.array(v, dtype=float).reshape(-1)
-        except (TypeError, ValueError) as exc:
-            raise PlantError(f"{self.name}: {what} must be numeric: {exc}") from exc
-        if arr.shape != (n,):
-            raise PlantError(f"{self.name}: {what} must have shape ({n},), got {np.shape(v)}")
-        check_finite(arr, f"{self.name}: {what}")
-        return arr
+    def linearize(self, x_eq: Sequence[float], u_eq: Sequence[float], eps: float = 1e-6
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """Sample-time Jacobians ``(A, B)`` of the declared state at ``(x_eq, u_eq)``.
+
+        Where the declared state is MuJoCo's ``[qpos, qvel]`` in some order, by
+        ``mujoco.mjd_transitionFD`` for one physics step chained over the ``substeps`` of a
+        sample (input held); otherwise (pneumatic pressures, omni-wheel rollers, Python
+        dynamics) the zero-order-hold discretisation of the nominal model's linearisation
+        (:meth:`SampledPlant.linearize`).
+        """
+        model, data = self.model, self.data
+        select = self.physics_selection()
+        if (select is None or model.na or model.nq != model.nv
+                or select.shape[0] != select.shape[1]
+                or not np.array_equal(np.sort(select, axis=1)[:, -1], np.ones(self.nx))):
+            return super().linearize(x_eq, u_eq)
+        perm = np.argmax(select, axis=1)
+        self.set_state(x_eq)
+        self._apply_input(np.asarray(u_eq, float))
+        nv = model.nv
+        a1 = np.zeros((2 * nv, 2 * nv))
+        b1 = np.zeros((2 * nv, model.nu))
+        mujoco.mjd_transitionFD(model, data, eps, True, a1, b1, None, None)
+        a, b = np.eye(2 * nv), np.zeros((2 * nv, model.nu))
+        for _ in range(self.substeps):
+            a, b = a1 @ a, a1 @ b + b1
+        # tangent order [qpos, qvel] -> declared order
+        return a[np.ix_(perm, perm)], b[perm][:, self._actuator_ids]
 
     # ------------------------------------------------------------------- metadata
     def describe(self) -> dict[str, Any]:
         """Plant name, sample time, parameters and signal names (JSON-serialisable)."""
-        return {
-            "plant": self.name,
-            "dt": self.dt,
-            "substeps": self.substeps,
-            "params": dataclasses.asdict(self.params),
-            "noise_std": self.noise_std.tolist(),
-            "seed": self.seed,
-            "mjcf": self.mjcf_path.name,
-            "states": list(self.state_signal.names),
-            "inputs": list(self.input_signal.names),
-            "outputs": list(self.output_signal.names),
-            "disturbances": list(self.disturbance_signal.names),
-            "u_min": self.u_min.tolist(),
-            "u_max": self.u_max.tolist(),
-        }
+        return {**super().describe(), "substeps": self.substeps,
+                "params": dataclasses.asdict(self.params), "mjcf": self.mjcf_path.name}
+
+
+class ModelKinematicsPlant(Plant):
+    """Paper mode on a MuJoCo plant: an ODE integrated by RK4 replaces the physics.
+
+    Mixed in before a :class:`Plant` subclass (``class NominalArm(ModelKinematicsPlant,
+    RehabArm)``), it keeps that plant's signals, limits, parameters and MJCF, whose
+    kinematics (``mj_forward``) only serve rendering; :meth:`_advance` calls
+    :meth:`integrate` with the ODE of the held input and disturbance, one RK4 step per
+    substep.
+    """
+
+    python_dynamics = True
+
+    def integrate(self, rhs: RightHandSide) -> None:
+        """``substeps`` RK4 steps of ``x' = rhs(x)`` from the declared state; write it back."""
+        h = float(self.model.opt.timestep)
+        x = self.state()
+        for _ in range(self.substeps):
+            x = rk4(rhs, x, h)
+        self._write_state(x)
+        self.data.time += self.substeps * h
+        mujoco.mj_forward(self.model, self.data)
 
 
 class JointStatePlant(Plant):

@@ -2,25 +2,29 @@
 
 - :func:`open_loop_batch`: many initial states and input sequences through
   ``mujoco.rollout`` (one thread per ``MjData``, no Python in the loop).
-- :func:`closed_loop_batch`: many initial states under a registered controller, split
-  over worker processes (Python controllers hold the GIL, so threads would not help).
+- :func:`closed_loop_batch`: many initial states in closed loop, split over worker
+  processes (Python controllers hold the GIL, so threads would not help).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Any
 
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
+
 from plantlab.plants.base import Plant
 from plantlab.plants.errors import PlantError, check_finite
+from plantlab.plants.progress import progress as progress_bar
+from plantlab.plants.rollout import ControllerLike, PlantLike, Scenario
 from plantlab.plants.trajectory import Trajectory
-from tqdm.auto import tqdm
+
+Setup = Callable[[], tuple[PlantLike, ControllerLike, Scenario]]
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -67,8 +71,7 @@ def open_loop_batch(
     for b in range(batch):
         plant.set_state(x0[b])
         mujoco.mj_getState(model, data, initial[b], _FULL)
-    plant._apply_input(np.zeros(plant.nu))
-    template = data.ctrl.copy()
+    template = plant.control_vector(np.zeros(plant.nu))
     ctrl = np.broadcast_to(template, (batch, nsample, model.nu)).copy()
     ctrl[:, :, plant._actuator_ids] = plant.saturate(inputs)[0]
     ctrl = np.repeat(ctrl, plant.substeps, axis=1)
@@ -80,41 +83,46 @@ def open_loop_batch(
     return out
 
 
-def _closed_loop_worker(job: dict[str, Any]) -> tuple[int, Trajectory]:
-    from plantlab.controllers.registry import make_controller, scenario
-    from plantlab.plants.registry import make
-    from plantlab.plants.rollout import rollout
-
-    plant = make(job["plant"], **job["plant_kwargs"])
-    controller = make_controller(job["controller"], plant, **job["controller_kwargs"])
-    reference, _ = scenario(plant)
-    return job["index"], rollout(plant, controller, reference, job["duration"], job["x0"])
+def _closed_loop_worker(job: tuple[int, Setup, np.ndarray, float | None]
+                        ) -> tuple[int, Trajectory]:
+    index, setup, x0, duration = job
+    plant, controller, scenario = setup()
+    scenario = dataclasses.replace(scenario, x0=x0, duration=duration or scenario.duration)
+    return index, scenario.run(plant, controller)
 
 
 def closed_loop_batch(
-    plant: str,
-    controller: str,
+    setup: Setup,
     x0: Sequence[Sequence[float]],
-    duration: float,
-    plant_kwargs: dict[str, Any] | None = None,
-    controller_kwargs: dict[str, Any] | None = None,
+    duration: float | None = None,
     workers: int = 2,
     progress: bool = True,
 ) -> list[Trajectory]:
-    """Closed-loop rollouts of a registered plant and controller from many initial states.
+    """Closed-loop rollouts of one set-up from many initial states.
 
-    Each rollout uses the plant's default scenario reference (``controllers.registry
-    .scenario``). ``workers`` processes share the batch; ``workers=1`` runs in-process.
-    Results come back in the order of ``x0``.
+    Parameters
+    ----------
+    setup : callable
+        ``setup() -> (plant, controller, scenario)``, called once per rollout in the worker
+        (so it must pickle: a module-level function or a :func:`functools.partial` of
+        one). The scenario's reference and disturbance drive every rollout.
+    x0 : sequence of array_like
+        Initial states, one rollout each.
+    duration : float, optional
+        Simulated seconds (default: the scenario's).
+    workers : int
+        Processes sharing the batch; ``1`` runs in-process.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    list of Trajectory
+        In the order of ``x0``.
     """
-    x0 = [np.asarray(x, dtype=float) for x in x0]
-    jobs = [
-        {"index": i, "plant": plant, "plant_kwargs": plant_kwargs or {}, "controller": controller,
-         "controller_kwargs": controller_kwargs or {}, "duration": duration, "x0": x}
-        for i, x in enumerate(x0)
-    ]
+    jobs = [(i, setup, np.asarray(x, dtype=float), duration) for i, x in enumerate(x0)]
     results: list[Trajectory | None] = [None] * len(jobs)
-    bar = tqdm(total=len(jobs), disable=not progress, desc=f"batch {plant}", unit="rollout")
+    bar = progress_bar(total=len(jobs), enabled=progress, desc="batch", unit="rollout")
     if workers <= 1:
         for job in jobs:
             i, traj = _closed_loop_worker(job)

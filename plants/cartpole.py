@@ -6,9 +6,11 @@ import dataclasses
 
 import mujoco
 import numpy as np
+
 from plantlab.plants.base import JointStatePlant, Signal
 from plantlab.plants.errors import PlantError
 from plantlab.plants.nominal import ControlAffineModel
+from plantlab.plants.rollout import Scenario
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,6 +50,13 @@ class CartPole(JointStatePlant):
     disturbance_joints = ("slider", "hinge")
     default_dt = 0.01
     default_substeps = 5
+    baseline = "lqr"
+    #: LQR on MuJoCo's linearisation at the upright: Q on [x, theta, x', theta'], R on u
+    controller_defaults = {"lqr": {"q": (1.0, 20.0, 0.5, 0.5), "r": (1e-3,)}}
+
+    def default_scenario(self) -> Scenario:
+        """Balance from a 0.2 rad tilt."""
+        return Scenario(x0=[0.0, 0.2, 0.0, 0.0])
 
     def _edit_spec(self, spec: mujoco.MjSpec) -> None:
         p = self.params
@@ -120,20 +129,24 @@ class CartPole(JointStatePlant):
         inertia = m * (2 * l) ** 2 / 12.0 + m * l**2
         bc, bp = p.cart_damping, p.pole_damping
 
-        def solve(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            c, s = np.cos(x[1]), np.sin(x[1])
-            mass = np.array([[big_m + m, m * l * c], [m * l * c, inertia]])
-            rhs = np.array([m * l * s * x[3] ** 2 - bc * x[2], m * g * l * s - bp * x[3]])
-            minv = np.linalg.inv(mass)
-            return minv @ rhs, minv[:, 0]
+        def inverse_mass(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """Rows of ``M(theta)^-1`` (the mass matrix is 2 x 2: Cramer's rule)."""
+            c = np.cos(x[..., 1])
+            coupling = m * l * c
+            det = (big_m + m) * inertia - coupling**2
+            return inertia / det, -coupling / det, (big_m + m) / det
 
         def f(x: np.ndarray) -> np.ndarray:
-            acc, _ = solve(x)
-            return np.array([x[2], x[3], acc[0], acc[1]])
+            a11, a12, a22 = inverse_mass(x)
+            r1 = m * l * np.sin(x[..., 1]) * x[..., 3] ** 2 - bc * x[..., 2]
+            r2 = m * g * l * np.sin(x[..., 1]) - bp * x[..., 3]
+            return np.stack([x[..., 2], x[..., 3], a11 * r1 + a12 * r2, a12 * r1 + a22 * r2],
+                            axis=-1)
 
         def gfun(x: np.ndarray) -> np.ndarray:
-            _, col = solve(x)
-            return np.array([[0.0], [0.0], [col[0]], [col[1]]])
+            a11, a12, _ = inverse_mass(x)
+            zero = np.zeros_like(a11)
+            return np.stack([zero, zero, a11, a12], axis=-1)[..., None]
 
         return ControlAffineModel(
             f, gfun, self.state_signal.names, ("force",),
@@ -142,29 +155,30 @@ class CartPole(JointStatePlant):
 
 
 def pendulum_model(params: CartPoleParams, printed: bool = True) -> ControlAffineModel:
-    """Reduced pendulum model on ``[theta, theta']`` (SPEC §2 Example 1).
+    """Reduced pendulum model on ``[theta, theta']`` (SPEC §2 Example 1), batch-first.
 
     ``x2' = ((g/l) sin x1 - c x2^2 sin 2x1 - (a/l) cos x1 u) / (4/3 - m a cos^2 x1)`` with
     ``a = 1/(m + M)``. The study prints ``c = m a`` (0.2); the rigid-body derivation
-    gives ``c = m a / 2`` (0.1, ``printed=False``).
+    gives ``c = m a / 2`` (0.1, ``printed=False``). The states are named like the
+    cart-pole's, so a controller on this model reads them from its outputs.
     """
     m, big_m, l, g = params.pole_mass, params.cart_mass, params.half_length, params.gravity
     a = 1.0 / (m + big_m)
     c = m * a if printed else m * a / 2.0
 
-    def den(x: np.ndarray) -> float:
-        return 4.0 / 3.0 - m * a * np.cos(x[0]) ** 2
-
     def f(x: np.ndarray) -> np.ndarray:
-        num = (g / l) * np.sin(x[0]) - c * x[1] ** 2 * np.sin(2 * x[0])
-        return np.array([x[1], num / den(x)])
+        s, co = np.sin(x[..., 0]), np.cos(x[..., 0])
+        den = 4.0 / 3.0 - m * a * co**2
+        return np.stack([x[..., 1], ((g / l) * s - 2.0 * c * x[..., 1] ** 2 * s * co) / den],
+                        axis=-1)
 
     def gfun(x: np.ndarray) -> np.ndarray:
-        return np.array([[0.0], [-(a / l) * np.cos(x[0]) / den(x)]])
+        co = np.cos(x[..., 0])
+        den = 4.0 / 3.0 - m * a * co**2
+        return np.stack([np.zeros_like(co), -(a / l) * co / den], axis=-1)[..., None]
 
     return ControlAffineModel(
         f, gfun, ("pole_angle", "pole_rate"), ("force",),
-        from_plant_state=lambda x: np.asarray(x)[[1, 3]],
         description="printed model of SPEC §2 Ex. 1 (c = 0.2)" if printed
         else "reduced rigid-body model (c = 0.1)",
     )

@@ -1,12 +1,14 @@
-"""Errors raised for bad input to plants, controllers and rollouts."""
+"""Errors raised for bad input to plants, rollouts and their files."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from plantlab.errors import PlantlabError
 
-class PlantError(ValueError):
-    """Bad input to a plant: unknown name or parameter, wrong shape, NaN or inf."""
+
+class PlantError(PlantlabError):
+    """Bad input to a plant: unknown name or parameter, wrong shape, NaN or inf, bad file."""
 
 
 def check_finite(values: np.ndarray, what: str) -> None:

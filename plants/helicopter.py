@@ -13,9 +13,11 @@ import dataclasses
 
 import mujoco
 import numpy as np
-from plantlab.plants.base import JointStatePlant, Signal
+
+from plantlab.plants.base import JointStatePlant, ModelKinematicsPlant, Signal
 from plantlab.plants.errors import PlantError
 from plantlab.plants.nominal import ControlAffineModel
+from plantlab.plants.rollout import Scenario
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +52,14 @@ class PlanarHelicopter(JointStatePlant):
     state_order = (0, 4, 1, 5, 2, 6, 3, 7)  # [qpos x y pitch roll, qvel ...] interleaved
     default_dt = 0.02
     default_substeps = 10
+    baseline = "lqr"
+    #: LQR at the hover on [x, x', y, y', pitch, pitch', roll, roll'] and the two torques
+    controller_defaults = {"lqr": {"q": (10.0, 1.0, 10.0, 1.0, 1.0, 0.1, 1.0, 0.1),
+                                   "r": (1.0, 1.0)}}
+
+    def default_scenario(self) -> Scenario:
+        """Back to the hover at the origin from (1, -1) m."""
+        return Scenario(x0=[1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 
     @classmethod
     def _make_params(cls, overrides: dict[str, float]) -> HelicopterParams:
@@ -104,18 +114,20 @@ class PlanarHelicopter(JointStatePlant):
         acc = p.thrust / p.mass
 
         def f(x: np.ndarray) -> np.ndarray:
-            return np.array([x[1], acc * np.cos(x[6]) * np.sin(x[4]), x[3], -acc * np.sin(x[6]),
-                             x[5], 0.0, x[7], 0.0])
+            zero = np.zeros_like(x[..., 0])
+            return np.stack([x[..., 1], acc * np.cos(x[..., 6]) * np.sin(x[..., 4]), x[..., 3],
+                             -acc * np.sin(x[..., 6]), x[..., 5], zero, x[..., 7], zero], axis=-1)
 
         gmat = np.zeros((8, 2))
         gmat[5, 0] = 1.0 / p.pitch_inertia
         gmat[7, 1] = 1.0 / p.roll_inertia
-        return ControlAffineModel(f, lambda x: gmat, self.state_signal.names,
-                                  self.input_signal.names,
-                                  description="hover model of SPEC §2 Ex. 3 (no coupling terms)")
+        return ControlAffineModel(
+            f, lambda x: np.broadcast_to(gmat, np.shape(x)[:-1] + gmat.shape),
+            self.state_signal.names, self.input_signal.names,
+            description="hover model of SPEC §2 Ex. 3 (no coupling terms)")
 
 
-class NominalHelicopter(PlanarHelicopter):
+class NominalHelicopter(ModelKinematicsPlant, PlanarHelicopter):
     """Paper mode: the hover model :attr:`PlanarHelicopter.nominal` instead of MuJoCo.
 
     ``x' = f(x) + g(x) u + w_acc`` with the disturbance as accelerations (forces divided
@@ -126,7 +138,6 @@ class NominalHelicopter(PlanarHelicopter):
     """
 
     name = "helicopter-nominal"
-    python_dynamics = True
     default_substeps = 2
 
     def _setup(self) -> None:
@@ -137,21 +148,7 @@ class NominalHelicopter(PlanarHelicopter):
         self._w_to_acc[[1, 3, 5, 7], [0, 1, 2, 3]] = [1 / p.mass, 1 / p.mass,
                                                       1 / p.pitch_inertia, 1 / p.roll_inertia]
 
-    def _advance(self, nstep: int) -> None:
-        h = float(self.model.opt.timestep)
+    def _advance(self) -> None:
         u = self.data.ctrl[self._actuator_ids].copy()
         extra = self._w_to_acc @ self._w
-
-        def rhs(x: np.ndarray) -> np.ndarray:
-            return self._model_ode(x, u) + extra
-
-        x = self.state()
-        for _ in range(nstep):
-            k1 = rhs(x)
-            k2 = rhs(x + 0.5 * h * k1)
-            k3 = rhs(x + 0.5 * h * k2)
-            k4 = rhs(x + h * k3)
-            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self._write_state(x)
-        self.data.time += nstep * h
-        mujoco.mj_forward(self.model, self.data)
+        self.integrate(lambda x: self._model_ode(x, u) + extra)

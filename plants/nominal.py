@@ -1,27 +1,32 @@
-"""Nominal (study) models of the form ``x' = f(x) + g(x) u``."""
+"""Nominal (study) models of the form ``x' = f(x) + g(x) u``, written batch-first."""
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
+
+from plantlab.plants.errors import PlantError
+from plantlab.plants.integrators import integrator
 
 
 @dataclasses.dataclass(frozen=True)
 class ControlAffineModel:
     """A control-affine ODE ``x' = f(x) + g(x) u`` with named states and inputs.
 
+    ``f`` and ``g`` are written batch-first: they take states of shape ``(..., n)`` (one
+    state or any batch of them) and return ``(..., n)`` and ``(..., n, m)``.
+
     Attributes
     ----------
     f : callable
-        ``f(x) -> (n,)`` drift.
+        Drift ``f(x) -> (..., n)``.
     g : callable
-        ``g(x) -> (n, m)`` input matrix.
+        Input matrix ``g(x) -> (..., n, m)``.
     state_names, input_names : tuple of str
-        Names of the model's states and inputs.
-    from_plant_state : callable
-        Maps the plant's declared state to this model's state (identity by default).
+        Names of the model's states and inputs; a controller finds the model's states
+        among a plant's outputs by these names (:meth:`output_index`).
     description : str
         Where the model comes from (printed in a study, derived from the MJCF, ...).
     """
@@ -30,36 +35,53 @@ class ControlAffineModel:
     g: Callable[[np.ndarray], np.ndarray]
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
-    from_plant_state: Callable[[np.ndarray], np.ndarray] = np.asarray
     description: str = ""
 
-    def __call__(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Return ``x' = f(x) + g(x) u``."""
-        return self.f(x) + self.g(x) @ np.asarray(u, dtype=float)
+    @property
+    def n(self) -> int:
+        """Number of states."""
+        return len(self.state_names)
 
-    def rk4(self, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
-        """One classical Runge-Kutta step of length ``h`` with ``u`` held."""
-        k1 = self(x, u)
-        k2 = self(x + 0.5 * h * k1, u)
-        k3 = self(x + 0.5 * h * k2, u)
-        k4 = self(x + h * k3, u)
-        return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    @property
+    def m(self) -> int:
+        """Number of inputs."""
+        return len(self.input_names)
+
+    def __call__(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``x' = f(x) + g(x) u`` for ``x (..., n)`` and ``u (..., m)``."""
+        u = np.asarray(u, dtype=float)
+        return self.f(x) + np.einsum("...nm,...m->...n", self.g(x), u)
+
+    def step(self, x: np.ndarray, u: np.ndarray, h: float, method: str = "rk4") -> np.ndarray:
+        """One integrator step of length ``h`` with ``u`` held (``"rk4"`` or ``"euler"``)."""
+        return integrator(method)(lambda z: self(z, u), np.asarray(x, dtype=float), h)
 
     def linearize(
         self, x: np.ndarray, u: np.ndarray, eps: float = 1e-6
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Continuous-time Jacobians ``(A, B)`` at ``(x, u)`` by central differences."""
+        """Continuous-time Jacobians ``(A, B)`` at ``(x, u)`` by central differences
+        (all perturbed points in one batch)."""
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
         n, m = x.size, u.size
-        a = np.empty((n, n))
-        b = np.empty((n, m))
-        for i in range(n):
-            dx = np.zeros(n)
-            dx[i] = eps
-            a[:, i] = (self(x + dx, u) - self(x - dx, u)) / (2 * eps)
-        for j in range(m):
-            du = np.zeros(m)
-            du[j] = eps
-            b[:, j] = (self(x, u + du) - self(x, u - du)) / (2 * eps)
+        dx = np.vstack([eps * np.eye(n), -eps * np.eye(n), np.zeros((2 * m, n))])
+        du = np.vstack([np.zeros((2 * n, m)), eps * np.eye(m), -eps * np.eye(m)])
+        values = self(x + dx, u + du)
+        a = (values[:n] - values[n:2 * n]).T / (2 * eps)
+        b = (values[2 * n:2 * n + m] - values[2 * n + m:]).T / (2 * eps)
         return a, b
+
+    def output_index(self, outputs: Sequence[str]) -> np.ndarray:
+        """Positions of this model's states among ``outputs`` (a plant's output names).
+
+        Raises
+        ------
+        PlantError
+            If a state of the model is not among ``outputs``.
+        """
+        outputs = list(outputs)
+        missing = [name for name in self.state_names if name not in outputs]
+        if missing:
+            raise PlantError(f"model states {', '.join(missing)} are not among the outputs "
+                             f"{', '.join(outputs)}")
+        return np.array([outputs.index(name) for name in self.state_names])

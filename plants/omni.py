@@ -42,7 +42,8 @@ four constants together imply L = 0.068 m and a radius of gyration of 0.29 m. We
 plausible 0.5 m disk robot. The wheel damping is a gearbox's viscous friction (torque-driven
 motors, no back-EMF term): the document's 2.3684 (``wheel_damping=0.045``) decelerates a robot
 coasting at the Table 4 speeds (7 m/s) at 1.7 g, more than friction can transmit, so the wheels
-would skid from the first step. :func:`printed_model` gives the printed model.
+would skid from the first step. The printed model is the study's
+(:func:`plantlab.studies.omni_enmpc.printed_model`).
 
 Contact: the floor has contact priority (its friction, condim 3 and ``solref = 0.004 1`` set
 every roller contact; static sinkage 0.12 mm), pyramidal cone, 3 no-slip iterations. Stiffer
@@ -63,9 +64,11 @@ import types
 
 import mujoco
 import numpy as np
+
 from plantlab.plants.base import Plant, Signal
 from plantlab.plants.errors import PlantError
 from plantlab.plants.nominal import ControlAffineModel
+from plantlab.plants.rollout import Scenario
 
 #: wheel drive directions in the body frame (SPEC §2 Ex. 2), wheels 1, 2, 3
 ALPHA = np.radians([120.0, 0.0, -120.0])
@@ -169,7 +172,7 @@ def omni_model(
     coupling: float = 0.0,
     description: str = "",
 ) -> ControlAffineModel:
-    """The SPEC §2 Ex. 2 model on ``[x, x', y, y', phi, phi']``.
+    """The SPEC §2 Ex. 2 model on ``[x, x', y, y', phi, phi']``, batch-first.
 
     ``x2' = -ct x2 + c x4 x6 + kt sum_i cos(x5 + alpha_i) u_i``,
     ``x4' = -ct x4 - c x2 x6 + kt sum_i sin(x5 + alpha_i) u_i``,
@@ -179,34 +182,21 @@ def omni_model(
     ct, cy, kt, ky, c = translational_damping, yaw_damping, translational_gain, yaw_gain, coupling
 
     def f(x: np.ndarray) -> np.ndarray:
-        return np.array(
-            [x[1], -ct * x[1] + c * x[3] * x[5], x[3], -ct * x[3] - c * x[1] * x[5], x[5],
-             -cy * x[5]]
-        )
+        x2, x4, x6 = x[..., 1], x[..., 3], x[..., 5]
+        return np.stack([x2, -ct * x2 + c * x4 * x6, x4, -ct * x4 - c * x2 * x6, x6,
+                         -cy * x6], axis=-1)
 
     def g(x: np.ndarray) -> np.ndarray:
-        out = np.zeros((6, alpha.size))
-        out[1] = kt * np.cos(x[4] + alpha)
-        out[3] = kt * np.sin(x[4] + alpha)
-        out[5] = -ky
+        out = np.zeros(np.shape(x)[:-1] + (6, alpha.size))
+        angle = np.asarray(x)[..., 4:5] + alpha
+        out[..., 1, :] = kt * np.cos(angle)
+        out[..., 3, :] = kt * np.sin(angle)
+        out[..., 5, :] = -ky
         return out
 
     return ControlAffineModel(
         f, g, OmniRobot.state_signal.names, OmniRobot.input_signal.names,
         description=description,
-    )
-
-
-def printed_model(coupling_sign: float = 1.0) -> ControlAffineModel:
-    """The document's printed model (constants 2.3684, 0.5921, 0.2602, 0.8772, 1.4113).
-
-    The garbled text leaves the sign of the ``0.5921`` coupling open; ``coupling_sign = +1``
-    (default) reads ``x2' = ... + 0.5921 x4 x6``, ``x4' = ... - 0.5921 x2 x6`` (the sign
-    pattern of body-frame Coriolis terms), ``-1`` the opposite.
-    """
-    return omni_model(
-        2.3684, 0.2602, 2 * 0.8772, 1.4113, coupling=coupling_sign * 0.5921,
-        description=f"printed model of SPEC §2 Ex. 2 (coupling sign {coupling_sign:+g})",
     )
 
 
@@ -231,6 +221,13 @@ class OmniRobot(Plant):
     disturbance_joints = ("x", "y", "yaw")
     default_dt = 0.002
     default_substeps = 2
+    baseline = "lqr"
+    #: LQR on the no-slip nominal model (rollers and wheels are not in the declared state)
+    controller_defaults = {"lqr": {"q": (10.0, 1.0, 10.0, 1.0, 10.0, 1.0), "r": (0.1, 0.1, 0.1)}}
+
+    def default_scenario(self) -> Scenario:
+        """Back to the origin from 1.1 m away, turned by 0.5 rad."""
+        return Scenario(x0=[1.0, 0.0, -0.5, 0.0, 0.5, 0.0])
 
     # ------------------------------------------------------------------ model edits
     def _edit_spec(self, spec: mujoco.MjSpec) -> None:
@@ -441,8 +438,3 @@ class OmniRobot(Plant):
                 f"kt={c.translational_gain:.4f}, ky={c.yaw_gain:.4f}, coupling 0"
             ),
         )
-
-    @property
-    def printed_model(self) -> ControlAffineModel:
-        """The document's printed model (see :func:`printed_model`)."""
-        return printed_model()

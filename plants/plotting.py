@@ -4,12 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from plantlab.plants.trajectory import Trajectory, atomic_write  # noqa: E402
+from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.trajectory import Trajectory
 
 
 def plot_response(traj: Trajectory, path: str | Path, title: str | None = None) -> Path:
@@ -56,6 +54,5 @@ def plot_response(traj: Trajectory, path: str | Path, title: str | None = None) 
     fig.suptitle(title or f"{meta.get('plant', '')}: {controller}")
     fig.tight_layout()
     path = Path(path)
-    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=110))
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return path

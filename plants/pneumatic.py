@@ -60,8 +60,11 @@ from collections.abc import Sequence
 
 import mujoco
 import numpy as np
+
 from plantlab.plants.base import Plant, Signal
 from plantlab.plants.errors import PlantError
+from plantlab.plants.references import steps
+from plantlab.plants.rollout import Scenario
 
 #: ratio of specific heats of air
 K_AIR = 1.4
@@ -230,6 +233,15 @@ class PneumaticServo(Plant):
     default_dt = 0.1
     default_substeps = 100
     python_dynamics = True
+    baseline = "pid"
+    #: valve volts per metre of position error, derivative on the measured position; no
+    #: integral action (the plant integrates)
+    controller_defaults = {"pid": {"kp": 40.0, "ki": 0.0, "kd": 2.0, "error_index": (0,)}}
+
+    def default_scenario(self) -> Scenario:
+        """Set-point steps of +/-5 and +/-15 cm about mid-stroke, 4 s apart."""
+        return Scenario(reference=steps([0, 4, 8, 12, 16],
+                                        [[0.0], [0.05], [-0.05], [0.15], [-0.15]]))
     #: valve command limits (V)
     valve_limit = 5.0
 
@@ -432,8 +444,8 @@ class PneumaticServo(Plant):
         acc = (force + w - p.friction * vel) / self.total_mass - p.gravity
         return np.array([vel, acc, dp1, dp2])
 
-    def _advance(self, nstep: int) -> None:
-        """``nstep`` substeps: chamber update (explicit, 1st order) + ``mj_step`` each."""
+    def _advance(self) -> None:
+        """``substeps`` substeps: chamber update (explicit, 1st order) + ``mj_step`` each."""
         p = self.params
         model, data = self.model, self.data
         qpos, qvel, qfrc = data.qpos, data.qvel, data.qfrc_applied
@@ -456,7 +468,7 @@ class PneumaticServo(Plant):
         v01, v02 = p.dead_volume_1, p.dead_volume_2
         f_rod = p.ambient_pressure * self.area_rod - float(self._w[0])
         p1, p2 = self._p1, self._p2
-        for _ in range(nstep):
+        for _ in range(self.substeps):
             x = qpos[0]
             v = qvel[0]
             qfrc[0] = p1 * a1 - p2 * a2 - f_rod

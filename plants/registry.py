@@ -1,14 +1,14 @@
-"""Plants by name."""
+"""Plants by name: plantlab's own, ``plantlab.plants`` entry points, ``module:Class`` specs."""
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
-from plantlab.plants.base import Plant
+from plantlab.plants.base import SampledPlant
 from plantlab.plants.errors import PlantError
+from plantlab.plugins import Registry
 
-_PLANTS = {
+PLANTS = Registry("plant", "plantlab.plants", {
     "pneumatic": "plantlab.plants.pneumatic:PneumaticServo",
     "cartpole": "plantlab.plants.cartpole:CartPole",
     "omni": "plantlab.plants.omni:OmniRobot",
@@ -16,22 +16,29 @@ _PLANTS = {
     "helicopter-nominal": "plantlab.plants.helicopter:NominalHelicopter",
     "arm": "plantlab.plants.arm:RehabArm",
     "arm-nominal": "plantlab.plants.arm:NominalRehabArm",
-}
+}, error=PlantError)
 
 
 def plant_names() -> list[str]:
-    """Names of all registered plants."""
-    return list(_PLANTS)
+    """Names of all registered plants (plantlab's, then plugins')."""
+    return PLANTS.names()
 
 
-def plant_class(name: str) -> type[Plant]:
-    """The :class:`Plant` subclass registered as ``name``."""
-    if name not in _PLANTS:
-        raise PlantError(f"unknown plant {name!r}; known: {', '.join(_PLANTS)}")
-    module, cls = _PLANTS[name].split(":")
-    return getattr(importlib.import_module(module), cls)
+def plant_class(name: str) -> type[SampledPlant]:
+    """The plant class registered as ``name`` (or named by a ``module:Class`` spec).
+
+    Raises
+    ------
+    PlantError
+        For an unknown name, or an object that is not a plant class.
+    """
+    cls = PLANTS.resolve(name)
+    if not (isinstance(cls, type) and issubclass(cls, SampledPlant)):
+        raise PlantError(f"{name!r} is not a plant class (a plantlab.plants.base.SampledPlant "
+                         "subclass)")
+    return cls
 
 
-def make(name: str, **kwargs: Any) -> Plant:
+def make(name: str, **kwargs: Any) -> SampledPlant:
     """Build the plant ``name`` with constructor arguments and parameter overrides."""
     return plant_class(name)(**kwargs)

@@ -9,6 +9,8 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from plantlab.plants.errors import PlantError
+
 
 class RigidBodyModel:
     """Pinocchio model of a fixed-base MuJoCo plant.
@@ -27,7 +29,7 @@ class RigidBodyModel:
         self.model = model
         self.data = model.createData()
         if not model.existFrame(frame):
-            raise ValueError(f"Pinocchio model has no frame {frame!r}")
+            raise PlantError(f"Pinocchio model has no frame {frame!r}")
         self.frame_id = model.getFrameId(frame)
         self.plane = list(plane)
 

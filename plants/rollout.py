@@ -1,14 +1,22 @@
-"""Closed-loop simulation of a plant with a controller: :func:`rollout`."""
+"""Closed-loop simulation of a plant with a controller: :func:`rollout`, the one loop.
+
+Every mode of every study is a :func:`rollout` with a different plant: the MuJoCo plant
+(physics mode), a :class:`plantlab.plants.model_plant.ModelPlant` integrating the study's
+ODE by RK4 (paper mode) or by the predictor's own Euler step (Euler-plant mode). A
+:class:`Scenario` bundles what a run starts from and is driven by.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
+
 from plantlab.plants.errors import PlantError, check_finite
+from plantlab.plants.progress import progress as progress_bar
 from plantlab.plants.trajectory import Trajectory, package_versions
-from tqdm.auto import tqdm
 
 Signal = Callable[[float], Sequence[float]]
 
@@ -44,7 +52,37 @@ class ControllerLike(Protocol):
 
     def compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray: ...
 
+    def state_feedback(self) -> Callable[[np.ndarray], np.ndarray] | None: ...
+
     def describe(self) -> dict[str, Any]: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """What a closed-loop run starts from and is driven by (arguments of :func:`rollout`).
+
+    Attributes
+    ----------
+    x0 : array_like, optional
+        Initial declared state (``None``: the plant's default state).
+    reference : callable or array_like, optional
+        ``r(t)`` with the shape of the plant's outputs, or a constant (default zeros).
+    disturbance : callable or array_like, optional
+        ``w(t)`` with the shape of the plant's disturbance vector.
+    duration : float
+        Simulated time (s).
+    """
+
+    x0: Sequence[float] | None = None
+    reference: Signal | Sequence[float] | None = None
+    disturbance: Signal | Sequence[float] | None = None
+    duration: float = 10.0
+
+    def run(self, plant: PlantLike, controller: ControllerLike, **options: Any) -> Trajectory:
+        """:func:`rollout` of this scenario (``options``: its keyword arguments)."""
+        options.setdefault("duration", self.duration)
+        return rollout(plant, controller, self.reference, x0=self.x0,
+                       disturbance=self.disturbance, **options)
 
 
 def _signal(value: Signal | Sequence[float] | None, n: int, what: str) -> Signal:
@@ -69,6 +107,7 @@ def rollout(
     disturbance: Signal | Sequence[float] | None = None,
     progress: bool = False,
     metadata: dict[str, Any] | None = None,
+    stop: Callable[[float, np.ndarray], bool] | None = None,
 ) -> Trajectory:
     """Simulate ``plant`` under ``controller`` for ``duration`` seconds.
 
@@ -90,6 +129,15 @@ def rollout(
         Show a progress bar.
     metadata : dict, optional
         Extra entries merged into the trajectory metadata.
+    stop : callable, optional
+        ``stop(t, x)`` on the state at the start of each sample; the run ends (without
+        that sample) the first time it is true, e.g. on convergence.
+
+    A plant that evaluates the law continuously (``plant.continuous_law``, a
+    :class:`plantlab.plants.model_plant.ModelPlant` so configured) receives the
+    controller's :meth:`state_feedback` law for the sample, besides its input. Scalar
+    statistics of the plant's last step (``plant.stats``, e.g. a running cost it
+    integrates) are recorded beside the controller's, as ``plant_<name>``.
 
     Raises
     ------
@@ -117,11 +165,18 @@ def rollout(
     stats: dict[str, np.ndarray] = {}
     y = plant.reset(x0)
     controller.reset()
-    for k in tqdm(range(n), disable=not progress, desc=f"rollout {plant.name}", unit="step"):
+    step = _step_function(plant, controller)
+    done = n
+    for k in progress_bar(range(n), enabled=progress, desc=f"rollout {plant.name}",
+                          unit="step"):
         t = rec["time"][k]
+        x = plant.state()
+        if stop is not None and stop(t, x):
+            done = k
+            break
         r = np.asarray(ref(t), dtype=float)
         w = np.asarray(dist(t), dtype=float)
-        rec["state"][k] = plant.state()
+        rec["state"][k] = x
         rec["qpos"][k] = plant.positions()
         rec["output"][k] = y
         rec["reference"][k] = r
@@ -133,15 +188,32 @@ def rollout(
                 f"{u.tolist()} at t={t:.4f} s (need {plant.nu} finite values)"
             )
         rec["u_commanded"][k] = u
-        y, rec["u_applied"][k], rec["saturated"][k] = plant.step(u, w)
+        y, rec["u_applied"][k], rec["saturated"][k] = step(u, w)
         for key, value in controller.stats.items():
             stats.setdefault(key, np.full(n, np.nan))[k] = value
+        for key, value in getattr(plant, "stats", {}).items():
+            stats.setdefault(f"plant_{key}", np.full(n, np.nan))[k] = value
+    rec = {key: value[:done] for key, value in rec.items()}
+    stats = {key: value[:done] for key, value in stats.items()}
     meta = {
         "plant": plant.describe(),
         "controller": controller.describe(),
-        "duration": n * plant.dt,
-        "x0": rec["state"][0].tolist(),
+        "duration": done * plant.dt,
+        "x0": (rec["state"][0] if done else plant.state()).tolist(),
         "versions": package_versions(),
     }
     meta.update(metadata or {})
     return Trajectory(**rec, final_state=plant.state(), stats=stats, metadata=meta)
+
+
+def _step_function(plant: PlantLike, controller: ControllerLike
+                   ) -> Callable[[np.ndarray, np.ndarray], tuple]:
+    """``plant.step``, given the controller's state-feedback law where the plant
+    evaluates the law continuously."""
+    if not getattr(plant, "continuous_law", False):
+        return plant.step
+    law = controller.state_feedback()
+    if law is None:
+        raise PlantError(f"{plant.name} evaluates the control law continuously, but controller "
+                         f"{controller.describe().get('controller')} has no state-feedback law")
+    return lambda u, w: plant.step(u, w, law=law)

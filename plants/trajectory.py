@@ -17,11 +17,14 @@ import dataclasses
 import json
 import os
 import tempfile
+import zipfile
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from plantlab.plants.errors import PlantError
 
 _ARRAYS = ("time", "state", "output", "reference", "u_commanded", "u_applied", "saturated",
            "disturbance", "qpos", "final_state")
@@ -71,7 +74,7 @@ class Trajectory:
         arrays = {name: getattr(self, name) for name in _ARRAYS}
         for name, values in arrays.items():
             if values.dtype.kind == "f" and not np.all(np.isfinite(values)):
-                raise ValueError(f"trajectory field {name} holds NaN or inf; not saved")
+                raise PlantError(f"trajectory field {name} holds NaN or inf; not saved")
         arrays.update({f"stats_{k}": v for k, v in self.stats.items()})
         return save_arrays(path, arrays, self.metadata)
 
@@ -101,23 +104,22 @@ def load_arrays(path: str | Path, required: tuple[str, ...], what: str
 
     Raises
     ------
-    FileNotFoundError
-        If there is no such file.
-    ValueError
-        If it is not such a file or lacks one of the ``required`` arrays.
+    PlantError
+        If there is no such file, it is damaged or truncated, or it is not such a file
+        (it lacks one of the ``required`` arrays).
     """
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"no {what} file {path}")
+        raise PlantError(f"no {what} file {path}")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files if k != "metadata"}
             meta = json.loads(str(z["metadata"]))
-    except (KeyError, ValueError, OSError) as exc:
-        raise ValueError(f"{path} is not a plantlab {what} file: {exc}") from exc
+    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise PlantError(f"{path} is not a readable plantlab {what} file: {exc}") from exc
     missing = [k for k in required if k not in arrays]
     if missing:
-        raise ValueError(f"{path} is not a plantlab {what} file: no {', '.join(missing)}")
+        raise PlantError(f"{path} is not a plantlab {what} file: no {', '.join(missing)}")
     return arrays, meta
 
 

@@ -8,9 +8,11 @@ from pathlib import Path
 import imageio.v2 as imageio
 import mujoco
 import numpy as np
+
 from plantlab.plants.base import Plant
+from plantlab.plants.errors import PlantError
+from plantlab.plants.progress import progress as progress_bar
 from plantlab.plants.trajectory import Trajectory
-from tqdm.auto import tqdm
 
 
 def frame_positions(traj: Trajectory, fps: float) -> np.ndarray:
@@ -37,10 +39,10 @@ def write_video(
     Returns the path written.
     """
     if fps <= 0 or width < 16 or height < 16:
-        raise ValueError("fps must be > 0 and the frame at least 16 x 16 pixels")
+        raise PlantError("fps must be > 0 and the frame at least 16 x 16 pixels")
     path = Path(path)
     if path.suffix.lower() != ".mp4":
-        raise ValueError(f"video path must end in .mp4, got {path}")
+        raise PlantError(f"video path must end in .mp4, got {path}")
     path.parent.mkdir(parents=True, exist_ok=True)
     model = plant.model
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
@@ -52,7 +54,7 @@ def write_video(
         tmp, fps=fps, codec="libx264", quality=7, macro_block_size=8,
         ffmpeg_log_level="error", pixelformat="yuv420p",
     ) as writer:
-        for qpos in tqdm(positions, disable=not progress, desc="render", unit="frame"):
+        for qpos in progress_bar(positions, enabled=progress, desc="render", unit="frame"):
             data.qpos[:] = qpos
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=plant.camera)

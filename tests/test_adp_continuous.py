@@ -7,6 +7,7 @@ import inspect
 import numpy as np
 import pytest
 import scipy.linalg
+
 from plantlab.controllers.adp.basis import ADPError
 from plantlab.controllers.adp.continuous import (
     ct_hdp_model,

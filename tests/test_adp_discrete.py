@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
+
 from plantlab.controllers.adp.basis import ADPError
 from plantlab.controllers.adp.discrete import (
     ADPResult,

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import torch
+
 from plantlab.controllers.adp.basis import ADPError, quadratic_basis, symmetric_from_weights
 from plantlab.controllers.adp.nonlinear import (
     abu_khalaf_policy_iteration,

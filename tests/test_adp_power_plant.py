@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from plantlab.experiments.adp_power_plant import DOCUMENT_CT_HDP, care
 
 from plantlab.cli import main
+from plantlab.experiments.adp_power_plant import DOCUMENT_CT_HDP, care
 
 
 def test_scipy_care_is_the_documents_ct_hdp_result():

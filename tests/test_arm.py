@@ -5,9 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from plantlab.plants.arm import study_terms
 
 from plantlab import plants
+from plantlab.plants.arm import study_terms
 
 
 @pytest.mark.parametrize("overrides", [{}, {"link2_mass": 1.105, "link1_length": 0.4}])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from plantlab.bench import enmpc as bench
 from plantlab.controllers.clf import project_rows
 from plantlab.controllers.enmpc import PENDULUM_X0, pendulum_enmpc

@@ -8,6 +8,8 @@ import json
 import mujoco
 import numpy as np
 import pytest
+
+from plantlab import plants
 from plantlab.controllers.base import ControllerError
 from plantlab.controllers.blf import (
     BARRIER_FLOOR,
@@ -19,10 +21,8 @@ from plantlab.controllers.blf import (
     pseudo_inverse_row,
     solve_moore_penrose,
 )
-from plantlab.controllers.references import JointTrajectory
+from plantlab.plants.references import JointTrajectory
 from plantlab.plants.rollout import rollout
-
-from plantlab import plants
 
 TRAJ = JointTrajectory.study()
 K1, KA, KB = np.array([40.0, 5.0]), np.full(2, 0.17), np.full(2, 0.18)

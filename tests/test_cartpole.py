@@ -5,9 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from plantlab.plants.cartpole import pendulum_model
 
 from plantlab import plants
+from plantlab.plants.cartpole import pendulum_model
 
 
 def _mujoco_qacc(p, x, u):

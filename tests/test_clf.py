@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.linalg import block_diag
+from scipy.optimize import minimize
+
 from plantlab.controllers.base import ControllerError
 from plantlab.controllers.clf import CLFProblem, HInfCLFProblem, QuadraticCLF, project_rows
 from plantlab.controllers.guides import BernsteinGuide
 from plantlab.plants.cartpole import CartPoleParams, pendulum_model
 from plantlab.plants.nominal import ControlAffineModel
 from plantlab.plants.omni import printed_model
-from scipy.linalg import block_diag
-from scipy.optimize import minimize
 
 P_PENDULUM = [[151.57, 42.36], [42.36, 12.96]]
 P_OMNI = block_diag([[1.125, 0.125], [0.125, 0.156]], [[1.125, 0.125], [0.125, 0.156]],

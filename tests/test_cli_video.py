@@ -7,12 +7,12 @@ import json
 import imageio.v2 as imageio
 import numpy as np
 import pytest
-from plantlab.controllers import make_controller
-from plantlab.plants.rollout import rollout
-from plantlab.plants.video import write_video
 
 from plantlab import plants
 from plantlab.cli import main
+from plantlab.controllers import make_controller
+from plantlab.plants.rollout import rollout
+from plantlab.plants.video import write_video
 
 
 def test_list_json(capsys):

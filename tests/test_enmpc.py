@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+
 from plantlab.controllers.base import ControllerError
 from plantlab.controllers.enmpc import (
     ENMPC,

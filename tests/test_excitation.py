@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+from plantlab import plants
 from plantlab.identification import Dataset, IdentificationError
 from plantlab.identification.collect import CollectionSettings, collect
 from plantlab.identification.excitation import aprbs, burst_excitation, multisine
-
-from plantlab import plants
 
 
 def test_aprbs_levels_and_holds():

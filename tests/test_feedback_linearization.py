@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+from plantlab import plants
 from plantlab.controllers.base import ControllerError
 from plantlab.controllers.feedback_linearization import (
     HelicopterChains,
@@ -13,8 +15,6 @@ from plantlab.controllers.feedback_linearization import (
 )
 from plantlab.plants.cartpole import CartPoleParams, pendulum_model
 from plantlab.plants.rollout import rollout
-
-from plantlab import plants
 
 
 def test_pendulum_fl_imposes_the_linear_dynamics():

@@ -5,10 +5,10 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from plantlab.controllers.feedback_linearization import CHAIN_A, CHAIN_B
-from plantlab.experiments import helicopter_hinf
 
 from plantlab import plants
+from plantlab.controllers.feedback_linearization import CHAIN_A, CHAIN_B
+from plantlab.experiments import helicopter_hinf
 
 
 def test_chain_gains_place_the_poles_and_the_guide_reproduces_fl():

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from plantlab.identification import Dataset, IdentificationError, Lags, NNARXModel, Scaling
 from plantlab.identification.structure import (
     best_hidden,

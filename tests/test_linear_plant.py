@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 import scipy.linalg
+
 from plantlab.controllers.linear import LQR
 from plantlab.plants.errors import PlantError
 from plantlab.plants.linear import LinearPlant, f16_short_period, power_plant

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 import torch
+
 from plantlab.bench.nngpc import pneumatic_like_model, simulate
 from plantlab.controllers.base import ControllerError
 from plantlab.controllers.nngpc import NNGPC, GPCCriterion

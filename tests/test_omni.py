@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from plantlab.plants import PlantError, make
 from plantlab.plants.omni import ALPHA, OmniRobot, printed_model
 

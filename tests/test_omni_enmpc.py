@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from plantlab.experiments import omni_enmpc
 from plantlab.plants.omni import OmniRobot, printed_model
 

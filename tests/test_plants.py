@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from plantlab.plants.errors import PlantError
 
 from plantlab import plants
+from plantlab.plants.errors import PlantError
 
 NAMES = plants.plant_names()
 

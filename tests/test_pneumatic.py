@@ -8,6 +8,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
+
 from plantlab.plants import PlantError, make
 from plantlab.plants.pneumatic import (
     C1,

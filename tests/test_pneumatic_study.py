@@ -6,15 +6,15 @@ import json
 
 import numpy as np
 import pytest
+
+from plantlab import plants
+from plantlab.cli import main
 from plantlab.controllers import ControllerError, make_controller
 from plantlab.controllers.nngpc import NNGPC
 from plantlab.experiments.identify import collect_and_fit
 from plantlab.experiments.pneumatic_nngpc import step_overshoots, step_reference
 from plantlab.identification import IdentificationError, Lags, NNARXModel
 from plantlab.plants.rollout import rollout
-
-from plantlab import plants
-from plantlab.cli import main
 
 REQUIRED = {"one_step_nrmse", "simulation_nrmse", "tracking_rmse", "max_overshoot_pct", "u_min",
             "u_max", "solve_ms_median", "solve_ms_p99", "iterations_mean", "caps_hit"}

@@ -6,13 +6,13 @@ import json
 
 import numpy as np
 import pytest
-from plantlab.controllers import make_controller
-from plantlab.controllers.references import JointTrajectory
-from plantlab.experiments.rehab_arm import KA, KB, InteractionForce, case_metrics, errors
-from plantlab.plants.rollout import rollout
 
 from plantlab import plants
 from plantlab.cli import main
+from plantlab.controllers import make_controller
+from plantlab.experiments.rehab_arm import KA, KB, InteractionForce, case_metrics, errors
+from plantlab.plants.references import JointTrajectory
+from plantlab.plants.rollout import rollout
 
 KEYS = {"max_abs_z1", "max_abs_z2", "rms_z1", "state_constraint_violations",
         "error_bound_violations", "max_abs_tau"}

@@ -13,13 +13,13 @@ import json
 import mujoco
 import numpy as np
 import pytest
-from plantlab.controllers.base import ControllerError
-from plantlab.controllers.computed_torque import ComputedTorque, JointPD
-from plantlab.controllers.references import JointTrajectory, constant
-from plantlab.controllers.robot_nn import NNRobotController, hidden_layer, sigmoid, tuning_laws
-from plantlab.plants.rollout import rollout
 
 from plantlab import plants
+from plantlab.controllers.base import ControllerError
+from plantlab.controllers.computed_torque import ComputedTorque, JointPD
+from plantlab.controllers.robot_nn import NNRobotController, hidden_layer, sigmoid, tuning_laws
+from plantlab.plants.references import JointTrajectory, constant
+from plantlab.plants.rollout import rollout
 
 X0 = [0.0, 2.0, 0.5, 0.0]
 STUDY = JointTrajectory.study()

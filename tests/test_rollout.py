@@ -6,17 +6,17 @@ import json
 
 import numpy as np
 import pytest
+
+from plantlab import plants
 from plantlab.controllers import ControllerError, make_controller
 from plantlab.controllers.linear import LQR, PID, linearize_plant
 from plantlab.controllers.playback import Playback
-from plantlab.controllers.references import smooth_moves, steps
 from plantlab.plants.batch import closed_loop_batch, open_loop_batch
 from plantlab.plants.errors import PlantError
 from plantlab.plants.linear import zoh
+from plantlab.plants.references import smooth_moves, steps
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory
-
-from plantlab import plants
 
 
 class _NaNController(Playback):

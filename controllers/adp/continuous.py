@@ -19,6 +19,7 @@ from typing import Any, Protocol
 
 import numpy as np
 import scipy.linalg
+
 from plantlab.controllers.adp.basis import (
     ADPError,
     IterateHistory,

@@ -28,6 +28,7 @@ from typing import Any, Literal
 
 import numpy as np
 import scipy.linalg
+
 from plantlab.controllers.adp.basis import (
     ADPError,
     IterateHistory,

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
+
 from plantlab.controllers.adp.basis import (
     ADPError,
     IterateHistory,

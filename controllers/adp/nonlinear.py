@@ -24,8 +24,10 @@ from typing import Any
 
 import numpy as np
 import torch
+
 from plantlab.controllers.adp.basis import ADPError, IterateHistory, as_adp_matrix, least_squares
 from plantlab.controllers.base import Controller
+from plantlab.plants.integrators import rk4
 from plantlab.plants.nominal import ControlAffineModel
 
 StateCost = Callable[[np.ndarray], np.ndarray]
@@ -138,15 +140,16 @@ def _samples(samples: int | np.ndarray, region: Any, n: int, seed: int) -> np.nd
 
 
 def _model_at(model: ControlAffineModel, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``f`` and ``g`` at the states ``x`` (K, n): shapes ``(K, n)`` and ``(K, n, m)``."""
-    n = x.shape[1]
-    what = f"model f must return ({n},) and g ({n}, m) for states of size {n}"
+    """``f`` and ``g`` at the states ``x`` (K, n): shapes ``(K, n)`` and ``(K, n, m)``
+    (the model is batch-first)."""
+    k, n = x.shape
+    what = f"model f must return (K, {n}) and g (K, {n}, m) for states (K, {n})"
     try:
-        fx = np.array([np.asarray(model.f(xk), float) for xk in x])
-        gx = np.array([np.asarray(model.g(xk), float).reshape(n, -1) for xk in x])
+        fx = np.asarray(model.f(x), float)
+        gx = np.asarray(model.g(x), float)
     except (ValueError, IndexError) as exc:
         raise ADPError(f"{what}: {exc}") from exc
-    if fx.shape != x.shape:
+    if fx.shape != x.shape or gx.ndim != 3 or gx.shape[:2] != (k, n):
         raise ADPError(what)
     return fx, gx
 
@@ -477,47 +480,51 @@ def closed_loop_cost(
         If the closed loop diverges (the policy does not stabilise ``x0``).
     """
     x = np.atleast_2d(np.asarray(x0, dtype=float))
-    qfun = _state_cost(q, x.shape[1])
+    n = x.shape[1]
+    qfun = _state_cost(q, n)
     u = np.asarray(policy(x), float).reshape(len(x), -1)
     rm = _input_weight(r, u.shape[1])
-    cost = np.zeros(len(x))
+    z = np.hstack([x, np.zeros((len(x), 1))])  # state and accumulated cost
 
-    def deriv(xk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        xdot = np.array([model(xi, ui) for xi, ui in zip(xk, u, strict=True)])
-        return xdot, qfun(xk) + np.einsum("ki,ij,kj->k", u, rm, u)
+    def deriv(zk: np.ndarray) -> np.ndarray:
+        xk = zk[:, :n]
+        cost = qfun(xk) + np.einsum("ki,ij,kj->k", u, rm, u)
+        return np.hstack([model(xk, u), cost[:, None]])
 
     for _ in range(max(1, int(round(duration / dt)))):
-        k1, c1 = deriv(x)
-        k2, c2 = deriv(x + 0.5 * dt * k1)
-        k3, c3 = deriv(x + 0.5 * dt * k2)
-        k4, c4 = deriv(x + dt * k3)
-        x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        cost += dt / 6.0 * (c1 + 2 * c2 + 2 * c3 + c4)
+        z = rk4(deriv, z, dt)
+        x = z[:, :n]
         if not np.all(np.isfinite(x)) or np.max(np.linalg.norm(x, axis=1)) > divergence:
             raise ADPError("closed loop diverges: the policy does not stabilise these states")
         u = np.asarray(policy(x), float).reshape(len(x), -1)
-    return cost
+    return z[:, n]
 
 
 class PolicyController(Controller):
-    """``u = policy(model.from_plant_state(y))`` for a learned ADP policy."""
+    """``u = policy(x)`` for a learned ADP policy, the model's states ``x`` read from the
+    measurement by name (``outputs``: the plant's output names; default: the measurement
+    is the model state)."""
 
     name = "adp-policy"
 
-    def __init__(self, result: PolicyIterationResult | HDPResult) -> None:
+    def __init__(self, result: PolicyIterationResult | HDPResult,
+                 outputs: Sequence[str] | None = None) -> None:
         super().__init__()
         self.result = result
+        self._select = None if outputs is None else result.model.output_index(outputs)
 
     def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
-        return self.result.policy(np.asarray(self.result.model.from_plant_state(y), float))
+        y = np.asarray(y, float)
+        return self.result.policy(y if self._select is None else y[self._select])
 
     def describe(self) -> dict[str, Any]:
         return {"controller": self.name, "algorithm": type(self.result).__name__,
                 "weights": self.result.weights.tolist()}
 
 
-def policy_controller(result: PolicyIterationResult | HDPResult) -> PolicyController:
+def policy_controller(result: PolicyIterationResult | HDPResult,
+                      outputs: Sequence[str] | None = None) -> PolicyController:
     """A :class:`controllers.base.Controller` applying ``result.policy`` to the output."""
     if not isinstance(result, PolicyIterationResult | HDPResult):
         raise ADPError(f"need a policy-iteration or HDP result, got {type(result).__name__}")
-    return PolicyController(result)
+    return PolicyController(result, outputs)

@@ -6,7 +6,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 import ruckig
-from plantlab.controllers.base import ControllerError
+
+from plantlab.plants.errors import PlantError
 
 Reference = Callable[[float], np.ndarray]
 
@@ -15,7 +16,7 @@ def constant(value: Sequence[float]) -> Reference:
     """``r(t) = value``."""
     v = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(v)):
-        raise ControllerError("reference must be finite")
+        raise PlantError("reference must be finite")
     return lambda t: v
 
 
@@ -26,9 +27,9 @@ def steps(times: Sequence[float], values: Sequence[Sequence[float]]) -> Referenc
     if vals.shape[0] == 1 and times_arr.size > 1:
         vals = vals.T
     if times_arr.size != vals.shape[0] or times_arr[0] != 0 or np.any(np.diff(times_arr) <= 0):
-        raise ControllerError("steps: times must start at 0, increase, and match values")
+        raise PlantError("steps: times must start at 0, increase, and match values")
     if not np.all(np.isfinite(vals)):
-        raise ControllerError("steps: values must be finite")
+        raise PlantError("steps: values must be finite")
 
     def r(t: float) -> np.ndarray:
         return vals[np.searchsorted(times_arr, t, side="right") - 1]
@@ -52,9 +53,9 @@ def smooth_moves(
     times_arr = np.asarray(times, dtype=float)
     goals = np.asarray(targets, dtype=float)
     if times_arr.size != goals.size or times_arr.size == 0 or np.any(np.diff(times_arr) <= 0):
-        raise ControllerError("smooth_moves: times must increase and match targets")
+        raise PlantError("smooth_moves: times must increase and match targets")
     if min(max_velocity, max_acceleration, max_jerk) <= 0:
-        raise ControllerError("smooth_moves: limits must be > 0")
+        raise PlantError("smooth_moves: limits must be > 0")
     otg = ruckig.Ruckig(1)
     segments = []
     start = goals[0]
@@ -68,7 +69,7 @@ def smooth_moves(
         traj = ruckig.Trajectory(1)
         result = otg.calculate(inp, traj)
         if result not in (ruckig.Result.Working, ruckig.Result.Finished):
-            raise ControllerError(f"ruckig failed: {result}")
+            raise PlantError(f"ruckig failed: {result}")
         segments.append(traj)
         start = goal
 
@@ -102,12 +103,7 @@ class JointTrajectory:
             offset, dtype=float)
         values = (self.amplitude, self.omega, self.phase, self.offset)
         if not all(np.all(np.isfinite(v)) for v in values):
-            raise ControllerError("trajectory parameters must be finite")
-
-    @classmethod
-    def study(cls) -> JointTrajectory:
-        """SPEC §5's ``qd = [sin 0.5t, 2 cos 0.5t]``."""
-        return cls([1.0, 2.0], 0.5, [0.0, np.pi / 2])
+            raise PlantError("trajectory parameters must be finite")
 
     def position(self, t: float) -> np.ndarray:
         return self.offset + self.amplitude * np.sin(self.omega * t + self.phase)

@@ -1,7 +1,7 @@
 """The identification pipeline: excite the plant, fit an NNARX network, validate it.
 
-Used by ``plantlab identify`` and by the ``pneumatic-nngpc`` experiment. Writes into the
-output folder: ``train.npz``/``validation_data.npz`` (datasets), ``model.npz`` (the
+Used by ``plantlab identify``, the ``pneumatic-nngpc`` experiment and the NNGPC benchmark.
+Writes into the output folder: ``train.npz``/``validation_data.npz`` (datasets), ``model.npz`` (the
 network), ``validation.json`` (metrics), ``training_data.png`` (like the study's Fig. 2),
 ``validation.png`` and, with ``sweep``, ``hidden_sweep.json``/``hidden_sweep.png`` and the
 Lipschitz lag-space estimate ``lipschitz.json`` (He & Asada 1993).
@@ -13,30 +13,24 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from plantlab.identification.collect import collect, loop_simulation  # noqa: E402
-from plantlab.identification.dataset import Dataset  # noqa: E402
-from plantlab.identification.errors import IdentificationError  # noqa: E402
-from plantlab.identification.nnarx import Lags, NNARXModel  # noqa: E402
-from plantlab.identification.structure import (  # noqa: E402
+from plantlab import plants
+from plantlab.identification.collect import collect, loop_simulation
+from plantlab.identification.dataset import Dataset
+from plantlab.identification.errors import IdentificationError
+from plantlab.identification.nnarx import Lags, NNARXModel
+from plantlab.identification.structure import (
     best_hidden,
     hidden_sweep,
     lipschitz_orders,
     plot_sweep,
 )
-from plantlab.identification.training import fit_nnarx  # noqa: E402
-from plantlab.identification.validation import nrmse, plot_validation, validate  # noqa: E402
-from plantlab.plants.trajectory import atomic_write, write_json  # noqa: E402
+from plantlab.identification.training import fit_nnarx
+from plantlab.identification.validation import nrmse, plot_validation, validate
+from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.trajectory import write_json
 
-from plantlab import plants  # noqa: E402
-
-#: the study's model orders NNARX(4, 4, 1)
-STUDY_LAGS = Lags(4, 4, 1)
-#: plants the SISO NNARX pipeline applies to
-IDENTIFIABLE = ("pneumatic",)
+#: default model orders: the pneumatic study's NNARX(4, 4, 1)
+DEFAULT_LAGS = Lags(4, 4, 1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,7 +47,7 @@ def collect_and_fit(
     plant_name: str,
     samples: int = 3000,
     hidden: int = 12,
-    lags: Lags = STUDY_LAGS,
+    lags: Lags = DEFAULT_LAGS,
     restarts: int = 5,
     seed: int = 0,
     progress: bool = False,
@@ -63,16 +57,17 @@ def collect_and_fit(
     Raises
     ------
     IdentificationError
-        For a plant the SISO pipeline does not apply to, or too few samples for the lags.
+        For a plant that is not single-input single-output, or too few samples for the lags.
     """
-    if plant_name not in IDENTIFIABLE:
-        raise IdentificationError(
-            f"identify supports {', '.join(IDENTIFIABLE)}; {plant_name!r} is not a SISO plant")
     min_samples = 10 * (lags.max_lag + lags.n_regressors + 1)
     if samples < min_samples:
         raise IdentificationError(
             f"{samples} samples are too few for lags {lags.as_tuple()}: use >= {min_samples}")
     plant = plants.make(plant_name)
+    if plant.nu != 1 or plant.ny != 1:
+        raise IdentificationError(
+            f"the NNARX pipeline identifies single-input single-output plants; {plant_name} "
+            f"has {plant.nu} inputs and {plant.ny} outputs")
     train = collect(plant, samples, seed=seed, progress=progress)
     val = collect(plant, samples, seed=seed + 1, progress=progress)
     result = fit_nnarx(train, lags, hidden, restarts=restarts, seed=seed, progress=progress)
@@ -92,7 +87,7 @@ def identify(
     out: Path,
     samples: int = 3000,
     hidden: int = 12,
-    lags: Lags = STUDY_LAGS,
+    lags: Lags = DEFAULT_LAGS,
     restarts: int = 5,
     seed: int = 0,
     sweep: tuple[int, ...] = (),
@@ -137,7 +132,6 @@ def plot_training_data(data: Dataset, path: Path) -> Path:
     fig.suptitle(f"training data: {data.metadata.get('plant', '')}, {len(data)} samples at "
                  f"{data.dt} s")
     fig.tight_layout()
-    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
     return path
 

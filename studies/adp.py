@@ -1,0 +1,74 @@
+"""SPEC §4: adaptive dynamic programming (F. L. Lewis), the studies' part.
+
+The power plant of Wang, Zhou & Wen (1993) with ``Q = I, R = 1`` and the document's two
+printed matrices (its CT-HDP result after 40 updates and its "CARE" matrix, which is the
+CT-HDP iterate 39 from ``P0 = 0``, not the converged solution); the discrete F-16
+short-period game example of Al-Tamimi, Lewis & Abu-Khalaf (2007, T = 0.1 s, gamma = 1);
+and our model-free Q-learning cases on the MuJoCo cart-pole and helicopter.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from plantlab.plants.linear import LinearPlant
+
+POWER_PLANT_A = np.array([[-0.0665, 8.0, 0.0, 0.0], [0.0, -3.663, 3.663, 0.0],
+                          [-6.86, 0.0, -13.736, -13.736], [0.6, 0.0, 0.0, 0.0]])
+POWER_PLANT_B = np.array([[0.0], [0.0], [13.736], [0.0]])
+"""Power-plant model of SPEC §4 (Wang, Zhou & Wen 1993)."""
+Q, R = np.eye(4), np.eye(1)
+X0 = np.array([1.0, 0.5, -0.5, 0.2])
+"""Initial state of the CT-HDP trajectory (ours)."""
+DOCUMENT_CARE = np.array([[0.4750, 0.4766, 0.0601, 0.4751], [0.4766, 0.7831, 0.1237, 0.3829],
+                          [0.0601, 0.1237, 0.0513, 0.0298], [0.4751, 0.3829, 0.0298, 2.3370]])
+"""The document's printed "CARE" matrix (equal to the CT-HDP iterate 39, SPEC §4)."""
+DOCUMENT_CT_HDP = np.array([[0.4753, 0.4771, 0.0602, 0.4770], [0.4771, 0.7838, 0.1238, 0.3852],
+                            [0.0602, 0.1238, 0.0513, 0.0302], [0.4770, 0.3852, 0.0302, 2.3462]])
+"""The document's CT-HDP ``P`` after 40 updates (60 s)."""
+CT_HDP = {"T": 0.1, "sample_dt": 0.1, "segments_per_update": 15, "updates": 40}
+"""The document's CT-HDP setting: samples every 0.1 s, an update every 1.5 s, 60 s."""
+ADHDP = {"dt": 0.01, "updates": 400}
+"""The document's DT ADHDP setting."""
+
+F16_A = np.array([[0.906488, 0.0816012, -0.0005], [0.0741349, 0.90121, -0.000708383],
+                  [0.0, 0.0, 0.132655]])
+F16_B = np.array([[-0.00150808], [-0.0096], [0.867345]])
+F16_E = np.array([[0.00951892], [0.00038373], [0.0]])
+"""Discrete F-16 short-period model used by Al-Tamimi et al. (2007), T = 0.1 s."""
+F16_GAMMA = 1.0
+
+MUJOCO_CASES: dict[str, dict[str, Any]] = {
+    "cartpole": {"rough": {"pole_mass": 3.0, "cart_mass": 6.0}, "x_scale": 0.003,
+                 "probing": 1.0, "duration": 8.0},
+    "helicopter": {"rough": {"mass": 2.6, "roll_inertia": 0.06, "pitch_inertia": 0.035},
+                   "x_scale": 0.003, "probing": 0.01, "duration": 15.0},
+}
+"""Model-free Q-learning on the physics, per plant: the deliberately wrong model whose LQR
+is the stabilising ``K0`` Bradtke's scheme needs, the state sampling scale and the probing
+noise (input units), and the closed-loop comparison's duration (s)."""
+
+
+def power_plant(dt: float = 0.1, **kwargs: Any) -> LinearPlant:
+    """The continuous power-plant model, sampled at ``dt``."""
+    return LinearPlant(POWER_PLANT_A, POWER_PLANT_B, dt=dt, name="power-plant", **kwargs)
+
+
+def f16_short_period(**kwargs: Any) -> LinearPlant:
+    """The discrete F-16 short-period game example (T = 0.1 s), disturbance through E."""
+    return LinearPlant(F16_A, F16_B, F16_E, dt=0.1, continuous=False, name="f16", **kwargs)
+
+
+def care() -> np.ndarray:
+    """scipy's CARE solution for the power plant, the reference of every CT method."""
+    return scipy.linalg.solve_continuous_are(POWER_PLANT_A, POWER_PLANT_B, Q, R)
+
+
+def game_riccati(gamma: float = F16_GAMMA) -> np.ndarray:
+    """The F-16 game Riccati solution: scipy's DARE with inputs ``[B, E]`` and the
+    indefinite weight ``diag(R, -gamma^2)``."""
+    return scipy.linalg.solve_discrete_are(F16_A, np.hstack([F16_B, F16_E]), np.eye(3),
+                                           np.diag([1.0, -gamma**2]))

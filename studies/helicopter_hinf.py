@@ -1,0 +1,228 @@
+"""SPEC §2 Example 3: H-infinity GPMN-ENMPC vs feedback linearisation on the planar
+helicopter, the study's part (constants, CLFs, controllers, scenario, index).
+
+Scenario (ours; the document does not give its initial state): the helicopter hovers
+level at the origin when the disturbances of the document start at ``t = 0``: constant
+translational accelerations ``d_x = d_y = 3 m/s^2`` (forces ``m d``) and attitude
+accelerations ``d_theta = d_phi = 10 sin(0.5 t) rad/s^2`` (torques ``I d``). Both
+controllers must tilt to about (-0.33, 0.31) rad and hold the position; the index of
+eq. 55, ``J = int_0^24 (x' W x + alpha' alpha) dt`` with ``W = diag(50000, 1, 50000, 1,
+0, 1, 0, 1)`` on ``[x, x', y, y', theta, theta', phi, phi']`` and ``alpha`` the commanded
+attitude accelerations (torque / inertia, the document's unit-inertia inputs, ``Q = I``),
+is integrated over the document's 24 s.
+
+Both controllers are feedback linearisations (:class:`HelicopterFL`): the known constant
+part of the disturbance is absorbed by the chain coordinates, the attitude disturbance is
+estimated one sample late from the measured rates (time-delay estimate; the "partially
+known disturbance" compensation of the document's eq. 25/31, whose text is missing from
+our copy), and they differ in the virtual input ``v`` of the two 4th-order chains:
+
+- FL: ``v = -K z`` per axis with all four poles at ``-p``; ``p = FL_POLE`` (6, the best
+  single pole location for this index from a sweep over ``FL_POLES``; poles at -2 cost
+  more than 20 times as much);
+- H-inf GPMN-ENMPC: ``v`` is the H-infinity GPMN law (:class:`HInfCLFProblem`,
+  document eq. 35) of ``V = z' blkdiag(P4, P4) z`` with ``sigma = SIGMA |z|^2``,
+  attenuation ``GAMMA`` of the residual attitude disturbance ``w`` (entering as
+  ``D(s) w``) to the output ``h = 0.1 [x, y]``, and an order-1 Bernstein guide over the
+  eight chain states for the two snaps (18 parameters, the document's theta_1..18, of which
+  the two constant terms are held at 0 so that ``xi(0) = 0`` as Proposition III requires:
+  free, they bias the hover and cost about 0.8 % of the index), warm-started at the FL law and
+  re-optimised every ``T_I = 1 s`` over ``T = 2 s`` by CMA-ES (GA 50 x 50 as the
+  document's baseline in the full run);
+- the same with the H-inf CLF of our FL design (``hinf_enmpc_fl_clf``): the document
+  builds ``P4`` "by the feedback linearization method" for its (unknown) FL gains; for our
+  gains the same recipe gives the Lyapunov matrix of the FL chain,
+  ``(A - BK)' P + P (A - BK) = -CLF_Q I`` (:func:`fl_clf_block`). Near the trim the FL law
+  then meets the H-inf decrease condition (the quadratic form of the condition under the FL
+  law is negative definite: largest eigenvalue -2.46 at ``CLF_Q = 5``; it turns positive
+  above ``CLF_Q`` of about 9.8, as ``P`` grows with ``q`` and the disturbance term with
+  ``q^2``), so the GPMN law starts from it unchanged; with the printed ``P4`` the FL law
+  violates it in part of the transient and the projection changes it.
+
+Deviations from the printed settings, with the reasons measured:
+
+- ``sigma = 0.005 |z|^2`` (not given for Ex. 3): where ``V_z B = 0`` the chain with
+  ``P4`` only achieves ``V' <= -0.0134 |z|^2``, so the 0.1 of Ex. 1-2 leaves ``K_V``
+  empty there;
+- ``T_o = 0.02 s`` (``N = 100``) instead of 0.1 s (``N = 20``): Euler at 0.1 s is
+  unstable for any chain law with poles faster than about -5 (jerk gain ``4p`` times 0.1
+  above 2), so the 0.1 s predictions rank fast laws as diverging;
+- ``Z = 1e-4 I`` instead of ``I``: the chain gains are ``10^2..10^3`` in these units,
+  so ``Z = I`` outweighs the whole horizon cost and freezes ``theta``;
+- ``|theta_i| <= 1500`` (the FL law at poles -6 needs 1296).
+
+Paper mode runs on ``helicopter-nominal`` (the hover model, RK4), physics mode on the
+MuJoCo helicopter (gimbal coupling, inertia about the pitch axis varying with roll), at
+the document's ``T_s = 0.02 s``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.linalg import solve_continuous_lyapunov
+
+from plantlab.controllers.clf import HInfCLFProblem, QuadraticCLF
+from plantlab.controllers.enmpc import ENMPC, QuadraticStageCost
+from plantlab.controllers.feedback_linearization import (
+    CHAIN_A,
+    CHAIN_B,
+    HelicopterChains,
+    HelicopterFL,
+)
+from plantlab.controllers.guides import BernsteinGuide
+from plantlab.controllers.population import (
+    Budget,
+    CMAESOptimiser,
+    Optimiser,
+)
+from plantlab.plants.metrics import integral_cost, rms, violations
+from plantlab.plants.rollout import rollout
+from plantlab.plants.trajectory import Trajectory
+
+P4 = np.array([[14.48, 11.45, 3.99, 0.74], [11.45, 9.77, 3.44, 0.66],
+               [3.99, 3.44, 1.28, 0.24], [0.74, 0.66, 0.24, 0.05]])
+"""The document's H-infinity CLF block (eq. 54), one per position chain."""
+INDEX_WEIGHTS = np.diag([50000.0, 1.0, 50000.0, 1.0, 0.0, 1.0, 0.0, 1.0])
+KNOWN_ACCELERATION = (3.0, 3.0)
+ATTITUDE_AMPLITUDE, ATTITUDE_FREQUENCY = 10.0, 0.5
+T_FINAL = 24.0
+HORIZON, T_O, T_I, Z_WEIGHT = 2.0, 0.02, 1.0, 1e-4
+SIGMA, GAMMA, OUTPUT_GAIN, THETA_BOUND = 0.005, 10.0, 0.1, 1500.0
+FL_POLE, FL_POLES = 6.0, (2.0, 4.0, 6.0, 8.0)
+CLF_Q = 5.0
+CMA = {"sigma0": 20.0, "explore": 0.0, "generations": 1000}
+CMA_BUDGET_MS = 300.0
+"""Real-time CMA-ES budget per optimisation (ms)."""
+CMA_GENERATIONS = 14
+"""Reproducible CMA-ES budget: generations of 48 after the 128 scouts (the median that
+:data:`CMA_BUDGET_MS` bought on the idle development machine, paper mode, 3 s;
+2026-12-15)."""
+DOCUMENT = {"hinf_enmpc": 3280.0, "fl": 5741.0}
+"""The document's index (eq. 55) for H-inf GPMN-ENMPC and feedback linearisation."""
+
+
+INDEX = QuadraticStageCost(INDEX_WEIGHTS, np.eye(2))
+"""Stage cost of eq. 55, ``s' W s + alpha' alpha`` (``Q = I``)."""
+
+
+class ChainIndex:
+    """Eq. 55's stage cost for chain states and snaps: ``INDEX(T^-1(z), alpha(z, v))``.
+
+    The predicted ``alpha`` is the nominal one (the disturbance compensation is left
+    out of the predictions).
+    """
+
+    def __init__(self, chains: HelicopterChains) -> None:
+        self.chains = chains
+
+    def __call__(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
+        s = self.chains.state(z)
+        return INDEX(s, self.chains.attitude_acceleration(s, v, check=False))
+
+
+def fl_clf_block(pole: float = FL_POLE, q: float = CLF_Q) -> np.ndarray:
+    """``P`` of one chain with ``(A - BK)' P + P (A - BK) = -q I`` for the FL gains ``K``."""
+    closed = CHAIN_A - CHAIN_B @ chain_gains(pole)[None]
+    return solve_continuous_lyapunov(closed.T, -q * np.eye(4))
+
+
+def chain_gains(pole: float) -> np.ndarray:
+    """``K`` placing the four poles of a chain at ``-pole``."""
+    return np.poly(np.full(4, -pole))[1:][::-1]
+
+
+def guide_parameters(guide: BernsteinGuide, gains: np.ndarray) -> np.ndarray:
+    """``theta`` with ``guide(z, theta) = -K z`` per chain (exact: the guide is affine)."""
+    z = np.random.default_rng(0).normal(size=(4 * guide.n_terms, 8))
+    phi = guide.basis(z)
+    theta = np.concatenate([np.linalg.lstsq(phi, -(z[:, 4 * j:4 * j + 4] @ gains),
+                                            rcond=None)[0] for j in range(2)])
+    target = -np.stack([z[:, :4] @ gains, z[:, 4:] @ gains], axis=1)
+    assert np.allclose(guide(z, theta), target, atol=1e-6 * np.abs(target).max())
+    return theta
+
+
+def disturbance(plant: Any):
+    """The document's disturbances as the plant's forces and torques, ``w(t)``."""
+    p = plant.params
+    force = p.mass * np.asarray(KNOWN_ACCELERATION)
+    inertia = np.array([p.pitch_inertia, p.roll_inertia])
+
+    def w(t: float) -> np.ndarray:
+        return np.concatenate([force, inertia * ATTITUDE_AMPLITUDE
+                               * np.sin(ATTITUDE_FREQUENCY * t)])
+
+    return w
+
+
+def inertia(plant: Any) -> np.ndarray:
+    """Pitch and roll inertias (kg m^2)."""
+    return np.array([plant.params.pitch_inertia, plant.params.roll_inertia])
+
+
+def chains(plant: Any) -> HelicopterChains:
+    """The FL coordinates of ``plant`` with the known constant accelerations absorbed."""
+    p = plant.params
+    return HelicopterChains(p.thrust / p.mass, KNOWN_ACCELERATION)
+
+
+def cma_budget(ms: float | None = None) -> Budget:
+    """:data:`CMA_GENERATIONS` (reproducible), or ``ms`` of wall time per optimisation."""
+    if ms is not None:
+        return Budget(evaluations=10**6, ms=ms)
+    return Budget(evaluations=128 + 48 * CMA_GENERATIONS)
+
+
+def fl_controller(plant: Any, pole: float = FL_POLE) -> HelicopterFL:
+    """The FL baseline with all chain poles at ``-pole`` and the disturbance estimate."""
+    return HelicopterFL(chains(plant), inertia(plant), gains=chain_gains(pole),
+                        estimate_dt=plant.dt, torque_limit=plant.u_max)
+
+
+def hinf_enmpc(plant: Any, optimiser: Optimiser | None = None,
+               budget: Budget | None = None, clf_block: np.ndarray = P4) -> HelicopterFL:
+    """The H-inf GPMN-ENMPC of the module docstring inside the FL outer loop, with the
+    CLF ``blkdiag(clf_block, clf_block)`` (default: the printed ``P4``)."""
+    coordinates = chains(plant)
+    problem = HInfCLFProblem(
+        coordinates.model(), QuadraticCLF(np.kron(np.eye(2), clf_block), SIGMA), GAMMA,
+        coordinates.disturbance_matrix, h=lambda z: OUTPUT_GAIN * z[:, [0, 4]],
+        on_empty="steepest",
+    )
+    guide = BernsteinGuide(8, 1, 2, bound=THETA_BOUND, vanish_at_origin=True)
+    if optimiser is None:
+        optimiser = CMAESOptimiser(**CMA)
+    if budget is None and isinstance(optimiser, CMAESOptimiser):
+        budget = cma_budget()
+    inner = ENMPC(problem, guide, ChainIndex(coordinates), HORIZON, T_o=T_O, T_I=T_I,
+                  dt=plant.dt, Z=Z_WEIGHT, optimiser=optimiser, bound=THETA_BOUND,
+                  budget=budget, theta0=guide_parameters(guide, chain_gains(FL_POLE)))
+    return HelicopterFL(coordinates, inertia(plant), inner=inner, estimate_dt=plant.dt,
+                        torque_limit=plant.u_max)
+
+
+def evaluate(plant: Any, controller: HelicopterFL, duration: float) -> tuple[dict, Trajectory]:
+    """Run the scenario; the index, position errors and controller diagnostics."""
+    traj = rollout(plant, controller, None, duration, np.zeros(8),
+                   disturbance=disturbance(plant))
+    pos = traj.state[:, [0, 2]]
+    settled = traj.time >= min(5.0, duration / 2)
+    inner = controller.inner
+    ms = traj.stats.get("inner_opt_ms", np.array([np.nan]))
+    ms = ms[np.isfinite(ms)]
+    out = {
+        "index": integral_cost(traj, INDEX, input_scale=1.0 / inertia(plant)),
+        "max_position_error_m": float(np.abs(pos).max()),
+        "rms_position_error_m": float(rms(pos.reshape(-1))),
+        "max_position_error_after_5s_m": float(np.abs(pos[settled]).max()),
+        "final_attitude_rad": traj.final_state[[4, 6]].tolist(),
+        "max_torque_nm": float(np.abs(traj.u_applied).max()),
+        # the FL laws clip their torques themselves: count samples at the limit
+        "saturated_samples": violations(traj.u_applied, plant.u_max - 1e-9, strict=True),
+    }
+    if inner is not None:
+        out.update(empty_admissible_set_events=inner.problem.empty_events,
+                   opt_ms=ms.tolist())
+    return out, traj
