@@ -14,7 +14,7 @@ under the controller's own GPMN law, :meth:`ENMPC.law`); 30 instants (3 s) per f
 At each instant every optimiser minimises the same criterion, ``ENMPC.horizon_cost``, from the
 same warm start within ``|theta_i| <= bound``: the GA 50 x 50 (its rows are the driving loop's
 own optimisations), the controller's default CMA-ES (pendulum: 4.8 ms budget; omni:
-``sigma0 = 0.5`` under 60 ms) and, when ``import casadi`` works (not a project dependency),
+``sigma0 = 0.5`` under 60 ms) and, when ``import casadi`` works (the dev extra has it),
 CasADi/IPOPT (exact Hessian) on the same finite-horizon problem written symbolically by
 :func:`symbolic_criterion`: the same ``theta`` parameterisation, Euler rollout, CLF
 constraint ``K_V(x) = {a.u <= b}`` and GPMN projection in closed form (pendulum: the
@@ -152,7 +152,7 @@ def optimiser_run(family: Family, optimiser: Optimiser, budget: Budget | None
 
 # ----------------------------------------------------------------- CasADi / IPOPT
 def pendulum_dynamics_sx(params: CartPoleParams, printed: bool = False) -> SymbolicDynamics:
-    """Symbolic :func:`controllers.enmpc.pendulum_batch_dynamics`: ``x -> (f (2,), g (2, 1))``."""
+    """Symbolic :func:`plantlab.plants.cartpole.pendulum_model`: ``x -> (f (2,), g (2, 1))``."""
     m, l, grav = params.pole_mass, params.half_length, params.gravity
     a = 1.0 / (m + params.cart_mass)
     c = m * a if printed else m * a / 2.0
@@ -169,18 +169,22 @@ def pendulum_dynamics_sx(params: CartPoleParams, printed: bool = False) -> Symbo
 
 
 def omni_dynamics_sx(model: ControlAffineModel) -> SymbolicDynamics:
-    """Symbolic :func:`plants.omni.omni_model` read off ``model``: ``x -> (f (6,), g (6, 3))``.
+    """Symbolic :func:`plantlab.plants.omni.omni_model` read off ``model``: ``x -> (f (6,),
+    g (6, 3))``.
 
-    ``f`` is ``model.f`` itself (plain arithmetic, so it accepts CasADi symbols); ``g`` is
+    The damping and coupling constants of ``f`` are ``model.f`` at unit states; ``g`` is
     ``model.g(0)`` with its ``x'`` and ``y'`` rows turned by the yaw ``x5`` (the wheel forces
     turn with the body). :func:`check_dynamics` confirms both.
     """
+    e = np.eye(6)
+    ct, cy, coupling = -model.f(e[1])[1], -model.f(e[5])[5], model.f(e[3] + e[5])[1]
     g0 = np.asarray(model.g(np.zeros(6)), float)
 
     def dyn(x: Any) -> tuple[Any, Any]:
         import casadi as ca
 
-        f = ca.vertcat(*model.f(np.array([x[i] for i in range(6)], dtype=object)))
+        f = ca.vertcat(x[1], -ct * x[1] + coupling * x[3] * x[5], x[3],
+                       -ct * x[3] - coupling * x[1] * x[5], x[5], -cy * x[5])
         c, s = ca.cos(x[4]), ca.sin(x[4])
         rows = [ca.DM(g0[i:i + 1]) for i in range(6)]
         rows[1], rows[3] = c * rows[1] - s * rows[3], s * rows[1] + c * rows[3]

@@ -149,14 +149,18 @@ def write_tracking_video(traj: Trajectory, path: Path, quick: bool, progress: bo
 
 
 def _timing(runs: dict[tuple[Case, str], Trajectory]) -> dict[str, dict[str, float]]:
-    """Median and 99th percentile ms per optimisation, every mode pooled, per optimiser."""
+    """Median and 99th percentile ms, and the median cost evaluations, per optimisation,
+    every mode pooled, per optimiser."""
     pooled: dict[str, list[Trajectory]] = {}
     for (case, _), run in runs.items():
         if "opt_ms" in run.stats:
             pooled.setdefault(case.optimiser_name, []).append(run)
     ms = {name: stat_percentiles(trajs, "opt_ms") for name, trajs in pooled.items()}
     return {"optimiser_ms_median": {k: v["median"] for k, v in ms.items()},
-            "optimiser_ms_p99": {k: v["p99"] for k, v in ms.items()}}
+            "optimiser_ms_p99": {k: v["p99"] for k, v in ms.items()},
+            "optimiser_evaluations_median": {
+                name: stat_percentiles(trajs, "evaluations")["median"]
+                for name, trajs in pooled.items()}}
 
 
 def _tables(runs: dict[tuple[Case, str], Trajectory], quick: bool) -> dict[str, Any]:

@@ -21,7 +21,7 @@ from plantlab.controllers.adp.hinf import (
     hinf_q_learning,
     minimum_gamma,
 )
-from plantlab.plants.linear import (
+from plantlab.studies.adp import (
     F16_A,
     F16_B,
     F16_E,
@@ -129,7 +129,12 @@ def test_ct_hdp_iterate_39_is_the_documents_care_matrix():
     assert int(np.argmin(deviation)) + 1 == 39
     assert deviation[38] < 1.5e-4
     assert round(res.history.iterates[38][3, 3], 3) == 2.337
-    assert np.max(np.abs(P_STAR - DOCUMENT_CARE)) > 9e-3
+    converged = ct_hdp_model(POWER_PLANT_A, POWER_PLANT_B, Q4, R1, T=0.1, iterations=1000,
+                             tol=1e-13)
+    assert converged.converged  # measured: 179 updates
+    far = np.abs(converged.p - DOCUMENT_CARE)
+    assert 9e-3 < np.max(far) < 9.5e-3  # measured 9.166e-3
+    assert np.unravel_index(np.argmax(far), far.shape) == (3, 3)  # P44: 2.3462 vs 2.3370
 
 
 def test_ct_hdp_model_power_plant_converges():

@@ -19,8 +19,9 @@ from plantlab.controllers.adp.discrete import (
     q_learning,
     value_iteration,
 )
-from plantlab.plants.linear import LinearPlant, power_plant
+from plantlab.plants.linear import LinearPlant
 from plantlab.plants.rollout import rollout
+from plantlab.studies.adp import power_plant
 
 
 def dare(a, b, q, r):

@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from plantlab.cli import main
-from plantlab.experiments.adp_power_plant import DOCUMENT_CT_HDP, care
+from plantlab.studies.adp import DOCUMENT_CT_HDP, care
 
 
 def test_scipy_care_is_the_documents_ct_hdp_result():
@@ -18,7 +18,9 @@ def test_adp_power_plant_metrics(tmp_path):
     out = tmp_path / "adp"
     assert main(["run", "adp-power-plant", "--quick", "--out", str(out)]) == 0
     m = json.loads((out / "metrics.json").read_text())["metrics"]
-    assert m["ct_hdp_updates"] == 40  # 60 s of 1.5 s updates
+    # 40 updates of 1.5 s (60 s) from P0 = 0 leave P this far from the CARE solution
+    # (measured 3.190e-3, as integral RL on exact data in test_adp_continuous)
+    assert 3.1e-3 < m["ct_hdp_rel_err"] < 3.3e-3
     assert m["ct_hdp_rel_err"] < 1e-2  # not yet converged at 60 s (document: 4 digits)
     # quick: 120 updates (7.7e-9 measured); the full run goes on to 200 (6.7e-12)
     assert m["ct_hdp_converged_rel_err"] < 1e-7 and m["ct_hdp_updates_to_1e-6"] <= 120

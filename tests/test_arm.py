@@ -54,12 +54,11 @@ def test_interaction_force_enters_as_minus_j_transpose_f():
 
 def test_pd_tracks_study_reference():
     from plantlab.controllers import make_controller
-    from plantlab.controllers.registry import scenario
-    from plantlab.plants.rollout import rollout
+    from plantlab.studies import scenario
 
     p = plants.make("arm")
-    ref, x0 = scenario(p)
-    traj = rollout(p, make_controller("pd", p), ref, 10.0, x0)
+    task = scenario(p)
+    traj = task.run(p, make_controller("pd", p, task.reference), duration=10.0)
     err = np.abs(traj.output[:, :2] - traj.reference[:, :2])
     assert err.max() < 0.1  # plain PD without gravity compensation: bounded, not exact
 

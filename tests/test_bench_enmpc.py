@@ -7,21 +7,23 @@ import pytest
 
 from plantlab.bench import enmpc as bench
 from plantlab.controllers.clf import project_rows
-from plantlab.controllers.enmpc import PENDULUM_X0, pendulum_enmpc
-from plantlab.experiments.omni_enmpc import OMNI_TABLE4, omni_enmpc
 from plantlab.plants.cartpole import CartPoleParams
+from plantlab.studies import omni_enmpc as omni_study
+from plantlab.studies import pendulum_enmpc as pendulum_study
 
 ca = pytest.importorskip("casadi")
 
 
 def _cases():
-    omni = omni_enmpc()
+    omni = omni_study.enmpc()
+    x0 = pendulum_study.X0
     return [
-        (pendulum_enmpc(1.5, 1), bench.pendulum_dynamics_sx(CartPoleParams()),
-         np.array(PENDULUM_X0[0]), 30.0),
-        (pendulum_enmpc(1.5, 2), bench.pendulum_dynamics_sx(CartPoleParams()),
-         np.array(PENDULUM_X0[1]), 30.0),
-        (omni, bench.omni_dynamics_sx(omni.model), np.array(OMNI_TABLE4[7][0], float), 10.0),
+        (pendulum_study.enmpc(1.5, 1), bench.pendulum_dynamics_sx(CartPoleParams()),
+         np.array(x0[0]), 30.0),
+        (pendulum_study.enmpc(1.5, 2), bench.pendulum_dynamics_sx(CartPoleParams()),
+         np.array(x0[1]), 30.0),
+        (omni, bench.omni_dynamics_sx(omni.model), np.array(omni_study.TABLE4[7][0], float),
+         10.0),
     ]
 
 
@@ -72,4 +74,8 @@ def test_family_rows_smoke():
     for name in ("ga_50x50/ms_median", "cma_es/cost_gap_vs_ga", "casadi_ipopt/ms_p99",
                  "casadi_ipopt/failures", "casadi_ipopt/at_warm_start"):
         assert f"{base}/{name}" in rows
-    assert rows[f"{base}/casadi_ipopt/failures"]["peer_value"] == 2
+    # IPOPT solves every problem; from the first instant's warm start (theta = 0, where the
+    # projection is active and the criterion flat) it stays put and ends above the GA
+    assert rows[f"{base}/casadi_ipopt/failures"]["value"] == 0
+    assert rows[f"{base}/casadi_ipopt/at_warm_start"]["value"] >= 1
+    assert rows[f"{base}/casadi_ipopt/cost_gap_vs_ga"]["value"] > 0

@@ -21,10 +21,10 @@ from plantlab.controllers.blf import (
     pseudo_inverse_row,
     solve_moore_penrose,
 )
-from plantlab.plants.references import JointTrajectory
 from plantlab.plants.rollout import rollout
+from plantlab.studies.rehab_arm import TASK
 
-TRAJ = JointTrajectory.study()
+TRAJ = TASK
 K1, KA, KB = np.array([40.0, 5.0]), np.full(2, 0.17), np.full(2, 0.18)
 X0 = [0.0, 2.0, 0.5, 0.0]
 
@@ -177,7 +177,7 @@ def test_bad_nn_gains_refused(gains):
 
 def test_describe_is_serialisable():
     plant = plants.make("arm-nominal")
-    for ctrl in (BLFModelBased.from_plant(plant), BLFAdaptiveNN.from_plant(plant)):
+    for ctrl in (BLFModelBased.from_plant(plant, TRAJ), BLFAdaptiveNN.from_plant(plant, TRAJ)):
         json.dumps(ctrl.describe())
 
 

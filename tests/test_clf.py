@@ -12,7 +12,7 @@ from plantlab.controllers.clf import CLFProblem, HInfCLFProblem, QuadraticCLF, p
 from plantlab.controllers.guides import BernsteinGuide
 from plantlab.plants.cartpole import CartPoleParams, pendulum_model
 from plantlab.plants.nominal import ControlAffineModel
-from plantlab.plants.omni import printed_model
+from plantlab.studies.omni_enmpc import printed_model
 
 P_PENDULUM = [[151.57, 42.36], [42.36, 12.96]]
 P_OMNI = block_diag([[1.125, 0.125], [0.125, 0.156]], [[1.125, 0.125], [0.125, 0.156]],
@@ -31,8 +31,9 @@ def omni() -> CLFProblem:
 
 def linear_model(a: np.ndarray, b: np.ndarray) -> ControlAffineModel:
     n, m = b.shape
-    return ControlAffineModel(lambda x: a @ x, lambda x: b, tuple(f"x{i}" for i in range(n)),
-                              tuple(f"u{j}" for j in range(m)))
+    return ControlAffineModel(lambda x: x @ a.T,
+                              lambda x: np.broadcast_to(b, np.shape(x)[:-1] + b.shape),
+                              tuple(f"x{i}" for i in range(n)), tuple(f"u{j}" for j in range(m)))
 
 
 def slsqp_projection(a, b, xi, cons) -> np.ndarray:

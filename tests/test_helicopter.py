@@ -48,10 +48,10 @@ def test_disturbance_force_moves_the_body():
 
 def test_lqr_regulates_to_the_origin():
     from plantlab.controllers import make_controller
-    from plantlab.controllers.registry import scenario
     from plantlab.plants.rollout import rollout
+    from plantlab.studies import scenario
 
     p = plants.make("helicopter")
-    _, x0 = scenario(p)
+    x0 = scenario(p).x0
     traj = rollout(p, make_controller("lqr", p), None, 15.0, x0)
     assert np.abs(traj.final_state).max() < 1e-2

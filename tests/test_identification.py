@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 
 import numpy as np
@@ -33,6 +34,7 @@ from plantlab.identification.validation import (
     simulate,
     validate,
 )
+from plantlab.plants.trajectory import atomic_write
 
 LAGS = Lags(2, 2, 1)
 SIGMA = 0.01
@@ -82,7 +84,13 @@ def test_lm_fits_known_network(data: Dataset, fitted) -> None:
     meta = fitted.model.metadata
     assert meta["plant"] == "toy" and meta["dt"] == 0.1
     assert meta["training"]["method"] == "lm" and meta["training"]["restarts"] == 4
-    assert meta["training"]["criterion"] == fitted.criterion
+    # PI recomputed from the raw one-step predictions: residuals in the model's normalised
+    # output units, weight decay 1e-4 (train_lm's default), N one-step targets
+    e = (data.y[LAGS.max_lag:] - one_step(fitted.model, data)) / fitted.model.scaling.y_std
+    theta = fitted.model.theta
+    pi = (e @ e + 1e-4 * theta @ theta) / (2 * e.size)
+    assert fitted.criterion == pytest.approx(pi, rel=1e-10)  # measured 2e-16
+    assert meta["training"]["criterion"] == pytest.approx(pi, rel=1e-10)
 
 
 def test_lm_lambda_rule_and_monotone_history(fitted) -> None:
@@ -96,7 +104,10 @@ def test_lm_lambda_rule_and_monotone_history(fitted) -> None:
     assert np.isnan(lam[0])
     powers = np.log2(lam[1:])  # lambda0 = 1 is only ever halved or doubled
     assert np.allclose(powers, np.round(powers))
-    assert fitted.stop_reason in ("converged", "lambda", "max_iter") and fitted.seconds > 0
+    max_iter = inspect.signature(train_lm).parameters["max_iter"].default
+    # measured: the best restart stops on the NNSYSID tests after 17 of 500 iterations
+    assert fitted.stop_reason == "converged" and fitted.iterations < max_iter
+    assert fitted.seconds > 0
 
 
 def test_lm_first_step_by_hand(data: Dataset) -> None:
@@ -208,7 +219,22 @@ def test_validate_and_plots(tmp_path, data: Dataset, fitted) -> None:
     assert report["residual_rms"] == pytest.approx(SIGMA, rel=0.1)
     png = plot_validation(fitted.model, data, tmp_path / "validation.png", k=5)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_failed_write_leaves_no_target_and_no_temporary_file(tmp_path) -> None:
+    def half_then_fail(f) -> None:
+        f.write(b"partial")
+        raise RuntimeError("disk full")
+
+    target = tmp_path / "model.npz"
+    with pytest.raises(RuntimeError, match="disk full"):
+        atomic_write(target, half_then_fail)
+    assert list(tmp_path.iterdir()) == []  # neither the target nor a .tmp file
+    # an existing file is left as it was
+    target.write_bytes(b"old")
+    with pytest.raises(RuntimeError, match="disk full"):
+        atomic_write(target, half_then_fail)
+    assert target.read_bytes() == b"old" and list(tmp_path.iterdir()) == [target]
 
 
 # ---------------------------------------------------------------------- files

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.integrate
-import scipy.linalg
 
 from plantlab.controllers.linear import LQR
 from plantlab.plants.errors import PlantError
-from plantlab.plants.linear import LinearPlant, f16_short_period, power_plant
+from plantlab.plants.linear import LinearPlant
 from plantlab.plants.rollout import rollout
+from plantlab.studies.adp import f16_short_period, power_plant
 
 
 def test_zoh_matches_integrating_the_ode():
@@ -28,8 +28,16 @@ def test_rollout_of_a_linear_plant_with_dlqr():
     c = LQR(p.ad, p.bd, np.eye(4), np.eye(1))
     traj = rollout(p, c, None, 20.0, [1.0, 0.0, 0.0, 0.0])
     assert traj.qpos.shape == (200, 0) and np.abs(traj.final_state).max() < 1e-3
-    ref = scipy.linalg.solve_discrete_are(p.ad, p.bd, np.eye(4), np.eye(1))
-    np.testing.assert_allclose(c.p, ref)
+    # the summed closed-loop stage cost x'Qx + u'Ru along the rollout is the LQR value
+    # x0' P x0 (the tail after 20 s is negligible; measured relative error 3e-15)
+    x0 = traj.state[0]
+    cost = np.sum(traj.state**2) + np.sum(traj.u_applied**2)
+    assert cost == pytest.approx(x0 @ c.p @ x0, rel=1e-9)
+    # and P solves the DARE (measured residual 1.4e-15 relative)
+    a, b = p.ad, p.bd
+    residual = (a.T @ c.p @ a - c.p + np.eye(4)
+                - a.T @ c.p @ b @ np.linalg.solve(np.eye(1) + b.T @ c.p @ b, b.T @ c.p @ a))
+    assert np.linalg.norm(residual) < 1e-10 * np.linalg.norm(c.p)
 
 
 def test_discrete_game_plant_and_saturation():

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from plantlab.plants import PlantError, make
-from plantlab.plants.omni import ALPHA, OmniRobot, printed_model
+from plantlab.plants.omni import ALPHA, OmniRobot
+from plantlab.studies.omni_enmpc import printed_model
 
 SQ3 = np.sqrt(3.0)
 
@@ -176,7 +177,7 @@ def test_nominal_matches_mujoco(plant, x0, u, seconds, tol):
     nominal = plant.nominal
     xs = x0.copy()
     for _ in range(int(round(seconds / plant.dt))):
-        xs = nominal.rk4(xs, u, plant.dt)
+        xs = nominal.step(xs, u, plant.dt, method="rk4")
     x = run(plant, x0, u, seconds)
     dv_sim, dv_nom = (x - x0)[[1, 3, 5]], (xs - x0)[[1, 3, 5]]
     scale = np.max(np.abs(dv_nom))
@@ -198,7 +199,7 @@ def test_write_state_rolls_without_slip(plant):
     xs = x0.copy()
     for _ in range(25):  # 50 ms coasting
         plant.step([0.0, 0.0, 0.0])
-        xs = plant.nominal.rk4(xs, np.zeros(3), plant.dt)
+        xs = plant.nominal.step(xs, np.zeros(3), plant.dt, method="rk4")
         predicted += plant.no_slip_wheel_speeds() * plant.dt
     x = plant.state()
     # no slip transient: the body follows the nominal decay (|dv| ~ 0.1 m/s) to 3e-3 of v

@@ -21,12 +21,14 @@ def quick(tmp_path_factory):
 def test_table1_paper_mode_and_pmn(quick):
     _, m = quick
     for row in m["table1"]:  # T = 0.8: SPEC's prototype came within +/-2.2 %
-        # the GA is seeded (deterministic); the CMA-ES stops on wall time, so a loaded
-        # machine gives it fewer generations (+15 % seen at a load average of 2)
+        # both optimisers are seeded and run under evaluation budgets (deterministic);
+        # measured: GA -2.6 %/-0.8 %, CMA-ES +1.6 %/+0.0 % (x0 = (-1, 2), (0.5, -1))
         assert abs(row["paper_mode"]["ga_50x50"] / row["document"] - 1) < 0.1
-        assert abs(row["paper_mode"]["cma_es"] / row["document"] - 1) < 0.2
+        assert abs(row["paper_mode"]["cma_es"] / row["document"] - 1) < 0.05
     assert 250 < m["pmn_cost_growth_from_(-1,2)"]["J(10 s)"] < 350  # SPEC: 303
-    assert m["optimiser_ms_median"]["cma_es"] < m["optimiser_ms_median"]["ga_50x50"]
+    # CMA-ES: 128 + 6 x 48 = 416 evaluations per optimisation at T = 0.8, the GA 2402
+    evaluations = m["optimiser_evaluations_median"]
+    assert evaluations["cma_es"] == 416 and evaluations["ga_50x50"] == 2402
 
 
 def test_physics_mode_is_sane_and_reports_the_cart(quick):
@@ -51,7 +53,12 @@ def test_tables_2_and_3_rows(quick):
     for table in ("table2", "table3"):
         assert m[table]
         for row in m[table]:
-            assert row["paper_mode"]["cost"] > 0 and row["paper_mode"]["ms_median"] > 0
             assert {"case", "document", "euler_plant", "physics_mode"} <= set(row)
-    methods = {row["case"]["method"] for row in m["table3"]}
-    assert methods == {"primbs", "enmpc"}
+    # quick runs last 5 s (most of J accrues in the first 3 s). GPMN-ENMPC with the GA
+    # 50 x 50: the document's 28.1 (measured 24.2 in paper mode, the document's setting is
+    # closer to the Euler plant); Primbs costs more at equal GA effort, as in Table 3
+    costs = {row["case"]["method"]: row["paper_mode"]["cost"] for row in m["table3"]}
+    assert set(costs) == {"primbs", "enmpc"}
+    assert 0.8 < costs["enmpc"] / 28.1 < 1.1
+    assert costs["primbs"] > costs["enmpc"]
+    assert m["table2"][0]["paper_mode"]["cost"] == costs["enmpc"]  # one shared run

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -23,14 +24,13 @@ def test_signals_declared(plant):
     assert np.all(plant.u_min < plant.u_max)
     assert plant.dt > 0 and plant.substeps >= 1
     assert plant.model.opt.timestep == pytest.approx(plant.dt / plant.substeps)
-    assert plant.model.camera(plant.camera) is not None
+    assert mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_CAMERA, plant.camera) >= 0
     meta = plant.describe()
     assert meta["plant"] == plant.name and len(meta["states"]) == plant.nx
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_deterministic_under_seed(name):
-    rng = np.random.default_rng(1)
     runs = []
     for _ in range(2):
         p = plants.make(name, noise_std=0.01, seed=7)
@@ -40,7 +40,6 @@ def test_deterministic_under_seed(name):
         runs.append((np.array(ys), p.state()))
     assert np.array_equal(runs[0][0], runs[1][0])
     assert np.array_equal(runs[0][1], runs[1][1])
-    del rng
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])

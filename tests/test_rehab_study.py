@@ -10,9 +10,8 @@ import pytest
 from plantlab import plants
 from plantlab.cli import main
 from plantlab.controllers import make_controller
-from plantlab.experiments.rehab_arm import KA, KB, InteractionForce, case_metrics, errors
-from plantlab.plants.references import JointTrajectory
 from plantlab.plants.rollout import rollout
+from plantlab.studies.rehab_arm import KA, KB, TASK, InteractionForce, case_metrics, errors
 
 KEYS = {"max_abs_z1", "max_abs_z2", "rms_z1", "state_constraint_violations",
         "error_bound_violations", "max_abs_tau"}
@@ -35,20 +34,21 @@ def test_interaction_force_is_seeded_and_has_the_study_mean():
 
 def test_error_metrics_on_a_known_trajectory():
     p = plants.make("arm", dt=0.001, substeps=1)
-    trajectory = JointTrajectory.study()
-    traj = rollout(p, make_controller("computed-torque", p), trajectory, 1.0, trajectory(0.0))
-    z1, z2 = errors(traj, trajectory)
+    trajectory = TASK
+    traj = rollout(p, make_controller("computed-torque", p, trajectory), trajectory, 1.0,
+                   trajectory(0.0))
+    z1, z2 = errors(traj)
     assert np.abs(z1).max() < 1e-3 and np.abs(z2).max() < 1e-2
-    metrics = case_metrics(traj, trajectory)
+    metrics = case_metrics(traj)
     assert KEYS <= set(metrics) and metrics["error_bound_violations"] == 0
-    assert case_metrics("diverged at t=3", trajectory) == {"diverged": "diverged at t=3"}
+    assert case_metrics("diverged at t=3") == {"diverged": "diverged at t=3"}
 
 
 @pytest.mark.parametrize("name", ["blf-mb", "blf-nn", "computed-torque", "nn-robot", "pd"])
 def test_arm_controllers_are_registered(name):
     p = plants.make("arm")
-    controller = make_controller(name, p)
-    u = controller.compute(0.0, JointTrajectory.study()(0.0), JointTrajectory.study()(0.0))
+    controller = make_controller(name, p, TASK)
+    u = controller.compute(0.0, TASK(0.0), TASK(0.0))
     assert u.shape == (2,) and np.all(np.isfinite(u))
 
 

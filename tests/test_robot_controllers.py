@@ -18,11 +18,12 @@ from plantlab import plants
 from plantlab.controllers.base import ControllerError
 from plantlab.controllers.computed_torque import ComputedTorque, JointPD
 from plantlab.controllers.robot_nn import NNRobotController, hidden_layer, sigmoid, tuning_laws
-from plantlab.plants.references import JointTrajectory, constant
+from plantlab.plants.references import constant
 from plantlab.plants.rollout import rollout
+from plantlab.studies.rehab_arm import TASK
 
 X0 = [0.0, 2.0, 0.5, 0.0]
-STUDY = JointTrajectory.study()
+STUDY = TASK
 
 
 def study_force(dt: float, duration: float, seed: int = 0):
@@ -44,8 +45,8 @@ def joint_error(traj) -> np.ndarray:
 def make(name: str, plant: plants.Plant, force=None, **kwargs):
     if name == "ct":
         return ComputedTorque.from_plant(plant, STUDY, force=force, **kwargs)
-    if name == "pd":
-        return JointPD.from_plant(plant, **kwargs)
+    if name == "pd":  # the arm's declared PD gains unless overridden
+        return JointPD.from_plant(plant, STUDY, **{**plant.controller_defaults["pd"], **kwargs})
     return NNRobotController.from_plant(plant, STUDY, **kwargs)
 
 
@@ -170,7 +171,9 @@ def test_nn_is_deterministic_and_resets():
 def test_pd_gravity_compensation_holds_a_pose():
     plant = plants.make("arm")
     pose = [0.5, 1.0, 0.0, 0.0]
-    errors = [joint_error(rollout(plant, JointPD.from_plant(plant, gravity_compensation=comp),
+    gains = plant.controller_defaults["pd"]
+    errors = [joint_error(rollout(plant, JointPD.from_plant(plant, constant(pose), **gains,
+                                                            gravity_compensation=comp),
                                   constant(pose), 1.0, pose)).max() for comp in (True, False)]
     assert errors[0] < 1e-9  # PD + G: the pose is an equilibrium
     assert 0.01 < errors[1] < 0.5  # plain PD sags until Kp e balances G

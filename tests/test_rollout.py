@@ -9,19 +9,26 @@ import pytest
 
 from plantlab import plants
 from plantlab.controllers import ControllerError, make_controller
-from plantlab.controllers.linear import LQR, PID, linearize_plant
+from plantlab.controllers.linear import LQR, PID
 from plantlab.controllers.playback import Playback
 from plantlab.plants.batch import closed_loop_batch, open_loop_batch
 from plantlab.plants.errors import PlantError
-from plantlab.plants.linear import zoh
+from plantlab.plants.integrators import zoh
 from plantlab.plants.references import smooth_moves, steps
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory
+from plantlab.studies import scenario
 
 
 class _NaNController(Playback):
     def _compute(self, t, y, r):
         return np.array([np.nan]) if t > 0.05 else np.zeros(1)
+
+
+def _cartpole_lqr():
+    """``closed_loop_batch`` set-up (module level, so it pickles): LQR on the cart-pole."""
+    p = plants.make("cartpole")
+    return p, make_controller("lqr", p), scenario(p)
 
 
 def test_trajectory_shapes_and_round_trip(tmp_path):
@@ -49,18 +56,24 @@ def test_saved_npz_readable_without_plantlab(tmp_path):
         assert z["state"].shape == (10, 8)
 
 
-def test_nan_from_controller_is_refused_and_nothing_saved(tmp_path):
+def test_nan_from_controller_is_refused_at_its_time():
     p = plants.make("cartpole")
-    with pytest.raises(PlantError, match="returned input"):
+    # the first sample after 0.05 s (dt = 0.01 s) is the one refused
+    with pytest.raises(PlantError, match=r"returned input \[nan\] at t=0\.0600 s"):
         rollout(p, _NaNController([0.0], [[0.0]]), None, 0.5)
-    assert not list(tmp_path.iterdir())
+    # the plant stopped at the refused sample (6 samples taken), with a finite state
+    assert p.time == pytest.approx(0.06, abs=1e-9)
+    x = p.state()
+    assert x.shape == (4,) and np.all(np.isfinite(x))
+    # zero input at the upright equilibrium: still there (the NaN never reached the plant)
+    np.testing.assert_allclose(x, p.default_state(), atol=1e-9)
 
 
 def test_saving_nan_refused(tmp_path):
     p = plants.make("cartpole")
     traj = rollout(p, make_controller("lqr", p), None, 0.1)
     traj.state[3, 1] = np.nan
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(PlantError, match="NaN"):
         traj.save(tmp_path / "bad.npz")
     assert not list(tmp_path.iterdir())
 
@@ -94,8 +107,8 @@ def test_open_loop_batch_refuses_python_dynamics_and_bad_shapes():
 
 def test_closed_loop_batch_matches_in_process_rollouts():
     x0s = [[0.0, 0.1, 0.0, 0.0], [0.0, -0.15, 0.0, 0.0], [0.2, 0.05, 0.0, 0.0]]
-    batch = closed_loop_batch("cartpole", "lqr", x0s, 0.5, workers=2, progress=False)
-    serial = closed_loop_batch("cartpole", "lqr", x0s, 0.5, workers=1, progress=False)
+    batch = closed_loop_batch(_cartpole_lqr, x0s, 0.5, workers=2, progress=False)
+    serial = closed_loop_batch(_cartpole_lqr, x0s, 0.5, workers=1, progress=False)
     for a, b, x0 in zip(batch, serial, x0s, strict=True):
         np.testing.assert_array_equal(a.state, b.state)
         np.testing.assert_array_equal(a.state[0], x0)
@@ -103,7 +116,7 @@ def test_closed_loop_batch_matches_in_process_rollouts():
 
 def test_lqr_gain_matches_scipy_riccati_definition():
     p = plants.make("cartpole")
-    a, b = linearize_plant(p, np.zeros(4), np.zeros(1))
+    a, b = p.linearize(np.zeros(4), np.zeros(1))
     c = LQR(a, b, np.eye(4), np.eye(1))
     pm = c.p
     residual = a.T @ pm @ a - pm - a.T @ pm @ b @ c.k + np.eye(4)
@@ -113,7 +126,7 @@ def test_lqr_gain_matches_scipy_riccati_definition():
 
 def test_mujoco_linearisation_matches_exact_model_zoh():
     p = plants.make("cartpole")
-    a, b = linearize_plant(p, np.zeros(4), np.zeros(1))
+    a, b = p.linearize(np.zeros(4), np.zeros(1))
     ac, bc = p.physical_model.linearize(np.zeros(4), np.zeros(1))
     ad, bd = zoh(ac, bc, p.dt)
     # semi-implicit Euler at 2 ms vs the exact ZOH: first-order agreement in the step
@@ -125,7 +138,7 @@ def test_controller_errors_are_clear():
     p = plants.make("cartpole")
     with pytest.raises(ControllerError, match="unknown controller"):
         make_controller("fuzzy", p)
-    with pytest.raises(ControllerError, match="no default PID gains"):
+    with pytest.raises(ControllerError, match="no PID gains"):
         make_controller("pid", p)
     with pytest.raises(ControllerError, match="shape"):
         make_controller("lqr", p, q=np.eye(3))
@@ -133,8 +146,8 @@ def test_controller_errors_are_clear():
         make_controller("lqr", p, r=np.zeros((1, 1)))
     with pytest.raises(ControllerError, match=">= 0"):
         PID(0.1, kp=-1.0)
-    with pytest.raises(ControllerError, match="nominal model"):
-        linearize_plant(plants.make("pneumatic"), np.zeros(4), np.zeros(1))
+    with pytest.raises(PlantError, match="no model of the declared state"):
+        plants.make("pneumatic").linearize(np.zeros(4), np.zeros(1))
 
 
 def test_pid_anti_windup_freezes_integrator_at_the_limit():
@@ -154,5 +167,5 @@ def test_references():
     assert pos[0] == 0.0 and pos[-1] == pytest.approx(0.2, abs=1e-9)
     assert np.abs(vel).max() <= 0.5 + 1e-9
     np.testing.assert_allclose(np.gradient(pos, ts), vel, atol=5e-3)
-    with pytest.raises(ControllerError):
+    with pytest.raises(PlantError):
         steps([1, 2], [0.0, 1.0])

@@ -168,8 +168,17 @@ def _names(kind: str, names: list[str], spec: bool = True) -> str:
     return f"{kind}: {', '.join(names)}{tail}"
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows every default, except ``None`` and those of required options."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None or action.required:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    formatter = argparse.ArgumentDefaultsHelpFormatter
+    formatter = _HelpFormatter
     parser = argparse.ArgumentParser(prog="plantlab", description=__doc__.split("\n\n")[0],
                                      formatter_class=formatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -205,15 +214,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lags", default="4,4,1", help="n,m,d")
     p.add_argument("--restarts", type=int, default=5, help="Levenberg-Marquardt restarts")
     p.add_argument("--sweep", help="hidden-unit counts to compare, e.g. 2,4,6,8,12,16")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="excitation and training seed")
     p.add_argument("--out", required=True, help="output folder")
 
     p = command("video", "render a saved trajectory to MP4", cmd_video)
     p.add_argument("trajectory", help="a trajectory.npz written by plantlab")
     p.add_argument("--out", required=True, help="the .mp4 to write")
-    p.add_argument("--fps", type=float, default=30.0)
-    p.add_argument("--width", type=int, default=640)
-    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second")
+    p.add_argument("--width", type=int, default=640, help="frame width (pixels)")
+    p.add_argument("--height", type=int, default=480, help="frame height (pixels)")
 
     p = command("run", "run a registered experiment", cmd_run)
     p.add_argument("experiment", help=experiment_help)
@@ -222,13 +231,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="add the robustness study (experiments with a robustness setting)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="an experiment setting (see its metrics.json 'settings')")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the experiment's randomness")
     p.add_argument("--out", required=True, help="output folder")
 
     p = command("demo", "the main job: the pneumatic servo study end to end", cmd_demo)
     p.add_argument("--out", default="runs/demo", help="output folder")
     p.add_argument("--quick", action="store_true", help="a small, fast subset")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the experiment's randomness")
 
     p = command("bench", "speed benchmarks against peers (table or --json)", cmd_bench)
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
