@@ -60,6 +60,7 @@ class QuadraticCLF:
         if not sigma_scale > 0:
             raise ControllerError(f"sigma_scale must be positive, got {sigma_scale}")
         self.p = 0.5 * (arr + arr.T)
+        self._two_p = 2.0 * self.p
         self.sigma_scale = float(sigma_scale)
 
     @property
@@ -74,12 +75,12 @@ class QuadraticCLF:
 
     def gradient(self, x: np.ndarray) -> np.ndarray:
         """``V_x = 2 P x``, shape ``(..., n)``."""
-        return 2.0 * np.asarray(x, dtype=float) @ self.p
+        return np.asarray(x, dtype=float) @ self._two_p
 
     def sigma(self, x: np.ndarray) -> np.ndarray:
         """Rate ``sigma(x) = sigma_scale |x|^2``, shape ``(...)``."""
         x = np.asarray(x, dtype=float)
-        return self.sigma_scale * np.sum(x * x, axis=-1)
+        return self.sigma_scale * np.einsum("...n,...n->...", x, x)
 
 
 class CLFProblem:

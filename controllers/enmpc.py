@@ -77,6 +77,8 @@ class BatchGPMN:
     def __init__(self, problem: CLFProblem) -> None:
         self.problem = problem
         self.model = problem.model
+        #: whether the problem tightens the condition (the H-inf one), else skip the zeros
+        self.tightened = type(problem).tightening is not CLFProblem.tightening
 
     def constraint(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(f, g, a, b)`` at ``x (B, n)``: dynamics and ``K_V = {u: a.u <= b}``."""
@@ -84,7 +86,9 @@ class BatchGPMN:
         clf = self.problem.clf
         vx = clf.gradient(x)
         a = np.einsum("bn,bnm->bm", vx, g)
-        b = -clf.sigma(x) - np.einsum("bn,bn->b", vx, f) - self.problem.tightening(x)
+        b = -clf.sigma(x) - np.einsum("bn,bn->b", vx, f)
+        if self.tightened:
+            b -= self.problem.tightening(x)
         return f, g, a, b
 
     def project(self, a: np.ndarray, b: np.ndarray, xi: np.ndarray) -> np.ndarray:
@@ -102,7 +106,8 @@ class IntervalPolicy(Controller):
     model's states from the plant's measurement (by name, when ``outputs`` names the
     plant's outputs; otherwise the measurement is the model state), re-plans when due and
     returns ``law(x)``; :meth:`state_feedback` gives the same law for a plant that
-    evaluates it continuously.
+    evaluates it continuously. The last evaluation is remembered (the first integrator
+    stage of a continuous plant asks for the state the sample started from again).
     """
 
     def __init__(self, problem, interval: float, dt: float,
@@ -115,6 +120,7 @@ class IntervalPolicy(Controller):
         self._select = None if outputs is None else self.model.output_index(outputs)
         self._next = -math.inf
         self.last: dict[str, float] = {}
+        self._memo: tuple[bytes, np.ndarray] | None = None
 
     def model_state(self, y: np.ndarray) -> np.ndarray:
         """The model's states in the measurement ``y``."""
@@ -125,6 +131,14 @@ class IntervalPolicy(Controller):
         """Forget the plan; the next call re-plans."""
         self._next = -math.inf
         self.last = {}
+        self._memo = None
+
+    def _law_at(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`law` at ``x`` under the current plan, the last evaluation remembered."""
+        key = x.tobytes()
+        if self._memo is None or self._memo[0] != key:
+            self._memo = (key, self.law(x))
+        return self._memo[1].copy()
 
     def update(self, t: float, x: np.ndarray) -> None:
         """Re-plan at time ``t`` and state ``x`` (records :attr:`last`)."""
@@ -141,6 +155,7 @@ class IntervalPolicy(Controller):
         """Re-plan at ``t`` and schedule the next one an ``interval`` later."""
         self.update(t, x)
         self._next = t + self.interval
+        self._memo = None
 
     def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
         x = self.model_state(y)
@@ -149,11 +164,11 @@ class IntervalPolicy(Controller):
             self.advance(t, x)
             self.stats.update(self.last)
         self.stats["replanned"] = float(replanned)
-        return self.law(x)
+        return self._law_at(x)
 
     def state_feedback(self) -> Callable[[np.ndarray], np.ndarray]:
         """``y -> law(model_state(y))`` under the plan in force."""
-        return lambda y: self.law(self.model_state(y))
+        return lambda y: self._law_at(self.model_state(y))
 
 
 class PMNController(IntervalPolicy):

@@ -89,6 +89,7 @@ from typing import Any
 
 import numpy as np
 
+from plantlab.controllers.population import Budget
 from plantlab.experiments.framework import Context, Experiment, Result
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.metrics import stat_percentiles
@@ -102,23 +103,23 @@ from plantlab.studies import omni_enmpc as study
 VIDEO_SIZE = (480, 360)
 
 
-def paper_case(x0: np.ndarray, seed: int, cma_ms: float | None
+def paper_case(x0: np.ndarray, seed: int, budget: Budget
                ) -> tuple[dict[str, Trajectory], dict[str, Any]]:
     """Paper mode from ``x0``: the ``fl``, ``fl_saturated`` and ``enmpc`` runs and their
     policies (for the counters)."""
     plant = study.paper_plant()
-    policies = study.paper_controllers(seed, study.cma_budget(cma_ms))
+    policies = study.paper_controllers(seed, budget)
     runs = {name: rollout(plant, policy, None, study.T_FINAL, x0, stop=study.paper_converged)
             for name, policy in policies.items()}
     return runs, policies
 
 
 def physics_case(plant: OmniRobot, x0: np.ndarray, u_bound: float, seed: int,
-                 cma_ms: float | None, duration: float
+                 budget: Budget, duration: float
                  ) -> dict[str, tuple[Trajectory, dict[str, Any]]]:
     """Both controllers on ``plant`` from ``x0``: trajectory and diagnostics each."""
     out = {}
-    policies = study.physics_controllers(plant, u_bound, seed, study.cma_budget(cma_ms))
+    policies = study.physics_controllers(plant, u_bound, seed, budget)
     for name, policy in policies.items():
         traj = rollout(plant, policy, duration=duration, x0=x0,
                        metadata={"experiment": "omni-enmpc", "controller_name": name})
@@ -174,13 +175,13 @@ def plot_paths(paths: dict[str, dict[str, list[np.ndarray]]], path: Path) -> Pat
 
 
 # ------------------------------------------------------------------------------ run
-def _paper(cases: tuple, seed: int, cma_ms: float | None, progress: bool
+def _paper(cases: tuple, seed: int, budget: Budget, progress: bool
            ) -> tuple[list[dict[str, Any]], dict[str, Any], list[dict[str, Trajectory]]]:
     """Paper-mode costs per case, the summary metrics and the runs."""
     costs, all_runs, converged = [], [], {}
     max_norm, fl_norm, infeasible = 0.0, 0.0, 0
     for x0, _, _ in progress_bar(cases, enabled=progress, desc="omni paper mode", unit="case"):
-        runs, policies = paper_case(np.array(x0, float), seed, cma_ms)
+        runs, policies = paper_case(np.array(x0, float), seed, budget)
         all_runs.append(runs)
         costs.append({name: study.cost(r) for name, r in runs.items()})
         fl_norm = max(fl_norm, policies["fl"].max_norm)
@@ -197,14 +198,14 @@ def _paper(cases: tuple, seed: int, cma_ms: float | None, progress: bool
     return costs, metrics, all_runs
 
 
-def _physics(plant: OmniRobot, cases: tuple, u_bound: float, seed: int, cma_ms: float | None,
+def _physics(plant: OmniRobot, cases: tuple, u_bound: float, seed: int, budget: Budget,
              duration: float, progress: bool
              ) -> tuple[list[dict[str, Any]], dict[str, float], list[dict[str, Trajectory]]]:
     """Physics-mode diagnostics per case, the optimiser timing and the trajectories."""
     diagnostics, all_trajs = [], []
     for x0, _, _ in progress_bar(cases, enabled=progress, desc="omni physics mode",
                                  unit="case"):
-        sim = physics_case(plant, np.array(x0, float), u_bound, seed, cma_ms, duration)
+        sim = physics_case(plant, np.array(x0, float), u_bound, seed, budget, duration)
         all_trajs.append({name: traj for name, (traj, _) in sim.items()})
         diagnostics.append({name: diag for name, (_, diag) in sim.items()})
     ms = stat_percentiles([t["enmpc"] for t in all_trajs], "opt_ms")
@@ -220,12 +221,13 @@ def run(ctx: Context) -> Result:
     """Table 4 in paper and physics mode, figures and video (module docstring)."""
     cases = study.TABLE4[:ctx["paper_states"]]
     physics_cases = cases[:ctx["physics_states"]]
-    duration, cma_ms, seed = ctx["physics_duration"], ctx["cma_ms"], ctx.seed
+    duration, seed = ctx["physics_duration"], ctx.seed
+    budget = study.cma_budget(ctx["cma_ms"], ctx["cma_generations"])
     plant = OmniRobot()
     u_bound = plant.traction_limit()
-    costs, paper_metrics, paper_runs = _paper(cases, seed, cma_ms, ctx.progress)
+    costs, paper_metrics, paper_runs = _paper(cases, seed, budget, ctx.progress)
     diagnostics, physics_ms, physics_trajs = _physics(plant, physics_cases, u_bound, seed,
-                                                      cma_ms, duration, ctx.progress)
+                                                      budget, duration, ctx.progress)
     rows = [{"case": list(x0), "document": {"fl": doc_fl, "enmpc": doc_enmpc},
              "paper_mode": cost,
              "physics_mode": ({name: d["cost"] for name, d in diagnostics[i].items()}
@@ -250,7 +252,7 @@ def run(ctx: Context) -> Result:
         "physics_model": plant.nominal.description,
     }
     if ctx["probe_ball20"]:
-        probe = physics_case(plant, np.array(cases[0][0], float), study.U_BOUND, seed, cma_ms,
+        probe = physics_case(plant, np.array(cases[0][0], float), study.U_BOUND, seed, budget,
                              duration)
         metrics["physics_probe_ball20"] = {"case": list(cases[0][0]),
                                            **{name: d for name, (_, d) in probe.items()}}
@@ -285,8 +287,8 @@ EXPERIMENT = Experiment(
     run=run,
     mode="paper+physics",
     settings={"paper_states": len(study.TABLE4), "physics_states": len(study.TABLE4),
-              "physics_duration": study.T_FINAL, "cma_ms": None, "probe_ball20": True,
-              "video": True},
+              "physics_duration": study.T_FINAL, "cma_generations": study.CMA_GENERATIONS,
+              "cma_ms": None, "probe_ball20": True, "video": True},
     quick={"paper_states": 2, "physics_states": 1, "physics_duration": 5.0,
-           "probe_ball20": False, "video": False},
+           "cma_generations": 4, "probe_ball20": False, "video": False},
 )

@@ -115,4 +115,4 @@ class JointTrajectory:
         return -self.amplitude * self.omega**2 * np.sin(self.omega * t + self.phase)
 
     def __call__(self, t: float) -> np.ndarray:
-        return np.r_[self.position(t), self.velocity(t)]
+        return np.concatenate([self.position(t), self.velocity(t)])

@@ -189,10 +189,8 @@ def rollout(
             )
         rec["u_commanded"][k] = u
         y, rec["u_applied"][k], rec["saturated"][k] = step(u, w)
-        for key, value in controller.stats.items():
-            stats.setdefault(key, np.full(n, np.nan))[k] = value
-        for key, value in getattr(plant, "stats", {}).items():
-            stats.setdefault(f"plant_{key}", np.full(n, np.nan))[k] = value
+        _record(stats, controller.stats, k, n)
+        _record(stats, getattr(plant, "stats", {}), k, n, "plant_")
     rec = {key: value[:done] for key, value in rec.items()}
     stats = {key: value[:done] for key, value in stats.items()}
     meta = {
@@ -204,6 +202,16 @@ def rollout(
     }
     meta.update(metadata or {})
     return Trajectory(**rec, final_state=plant.state(), stats=stats, metadata=meta)
+
+
+def _record(stats: dict[str, np.ndarray], values: dict[str, float], k: int, n: int,
+            prefix: str = "") -> None:
+    """Store sample ``k`` of each statistic (an array of ``n`` NaNs on first sight)."""
+    for key, value in values.items():
+        column = stats.get(prefix + key)
+        if column is None:
+            column = stats[prefix + key] = np.full(n, np.nan)
+        column[k] = value
 
 
 def _step_function(plant: PlantLike, controller: ControllerLike

@@ -101,11 +101,12 @@ def problem(model: ControlAffineModel | None = None, u_bound: float = U_BOUND) -
                       on_empty="steepest")
 
 
-def cma_budget(ms: float | None = None) -> Budget:
-    """:data:`CMA_GENERATIONS` (reproducible), or ``ms`` of wall time per optimisation."""
+def cma_budget(ms: float | None = None, generations: int = CMA_GENERATIONS) -> Budget:
+    """``generations`` of CMA-ES after the scouts (reproducible), or ``ms`` of wall time per
+    optimisation."""
     if ms is not None:
         return Budget(evaluations=10**6, ms=ms)
-    return Budget(evaluations=128 + 48 * CMA_GENERATIONS)
+    return Budget(evaluations=128 + 48 * generations)
 
 
 def enmpc(seed: int = 0, budget: Budget | None = None, T: float = HORIZON,
