@@ -10,8 +10,6 @@ import scipy.linalg
 
 from plantlab.controllers.base import Controller, ControllerError, as_matrix, as_vector
 from plantlab.plants.base import SampledPlant
-from plantlab.plants.integrators import zoh
-from plantlab.plants.nominal import ControlAffineModel
 
 
 class PID(Controller):
@@ -100,9 +98,9 @@ class PID(Controller):
 class LQR(Controller):
     """Discrete LQR state feedback ``u = u_eq - K (y - r)`` for a full-state output.
 
-    Built with :meth:`from_plant` (MuJoCo finite-difference linearisation) or
-    :meth:`from_model` (a nominal model); ``K`` comes from scipy's discrete Riccati
-    solver.
+    Built with :meth:`from_plant` on the plant's sampled linearisation (MuJoCo's finite
+    differences, or the ZOH of the nominal model's); ``K`` comes from scipy's discrete
+    Riccati solver.
     """
 
     name = "lqr"
@@ -144,14 +142,6 @@ class LQR(Controller):
         q = np.ones(plant.nx) if q is None else q
         r = np.ones(plant.nu) if r is None else r
         return cls(a, b, q, r, u_eq)
-
-    @classmethod
-    def from_model(cls, model: ControlAffineModel, dt: float, x_eq: Any, u_eq: Any, q: Any,
-                   r: Any) -> LQR:
-        """LQR on the zero-order-hold discretisation of a nominal model's linearisation."""
-        a, b = model.linearize(np.asarray(x_eq, float), np.asarray(u_eq, float))
-        ad, bd = zoh(a, b, dt)
-        return cls(ad, bd, q, r, u_eq)
 
     @property
     def closed_loop_poles(self) -> np.ndarray:

@@ -325,6 +325,7 @@ class Plant(SampledPlant):
         Overrides of fields of ``Params`` (e.g. ``load_mass=12.0``).
     """
 
+    #: the MJCF file: a name in plantlab's ``mjcf/`` folder or an absolute path
     xml_file: ClassVar[str]
     state_signal: ClassVar[Signal]
     input_signal: ClassVar[Signal]
@@ -355,7 +356,7 @@ class Plant(SampledPlant):
             raise PlantError(f"{self.name}: substeps must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
         self.params = self._make_params(params)
-        self.mjcf_path = Path(mjcf_path) if mjcf_path is not None else mjcf.path(self.xml_file)
+        self.mjcf_path = Path(mjcf_path) if mjcf_path is not None else self.default_mjcf()
         self.spec = self._load_spec(self.mjcf_path)
         self._edit_spec(_CheckedSpec(self.spec, f"{self.name}: MJCF {self.mjcf_path.name}"))
         try:
@@ -378,6 +379,13 @@ class Plant(SampledPlant):
         self.reset()
 
     # ----------------------------------------------------------------- construction
+    @classmethod
+    def default_mjcf(cls) -> Path:
+        """The model file: ``xml_file`` in plantlab's ``mjcf/`` folder, or ``xml_file``
+        itself where it is an absolute path (a plugin's own MJCF)."""
+        path = Path(cls.xml_file)
+        return path if path.is_absolute() else mjcf.path(cls.xml_file)
+
     @classmethod
     def _make_params(cls, overrides: dict[str, float]) -> Any:
         fields = {f.name for f in dataclasses.fields(cls.Params)}

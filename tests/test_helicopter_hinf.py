@@ -7,9 +7,8 @@ import json
 import numpy as np
 
 from plantlab import plants
+from plantlab.cli import main
 from plantlab.controllers.feedback_linearization import CHAIN_A, CHAIN_B
-from plantlab.experiments.framework import run_experiment
-from plantlab.experiments.helicopter_hinf import EXPERIMENT
 from plantlab.studies import helicopter_hinf
 
 
@@ -26,10 +25,8 @@ def test_chain_gains_place_the_poles_and_the_guide_reproduces_fl():
 
 
 def test_helicopter_hinf_quick(tmp_path):
-    record = run_experiment(EXPERIMENT, tmp_path / "out", quick=True)
-    written = json.loads((tmp_path / "out" / "metrics.json").read_text())
-    assert written == json.loads(json.dumps(record))
-    m = written["metrics"]
+    assert main(["run", "helicopter-hinf", "--quick", "--out", str(tmp_path / "out")]) == 0
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())["metrics"]
     assert (tmp_path / "out" / "response_paper_mode.png").stat().st_size > 0
     rows = {r["case"]: r for r in m["table"]}
     for mode in ("paper_mode", "physics_mode"):

@@ -7,8 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from plantlab.experiments.framework import run_experiment
-from plantlab.experiments.omni_enmpc import EXPERIMENT
+from plantlab.cli import main
 from plantlab.plants.omni import OmniRobot
 from plantlab.studies import omni_enmpc as study
 
@@ -16,14 +15,14 @@ from plantlab.studies import omni_enmpc as study
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("omni_enmpc") / "out"
-    return out, run_experiment(EXPERIMENT, out, quick=True)
+    assert main(["run", "omni-enmpc", "--quick", "--out", str(out)]) == 0
+    return out, json.loads((out / "metrics.json").read_text())
 
 
 def test_omni_enmpc_quick_paper(quick):
     out, record = quick
-    written = json.loads((out / "metrics.json").read_text())
-    assert written == json.loads(json.dumps(record))
-    m = written["metrics"]
+    assert record["settings"]["cma_generations"] == 4 and record["quick"]
+    m = record["metrics"]
     assert len(m["table4"]) == 2
     for row, (_, _, doc_enmpc) in zip(m["table4"], study.TABLE4, strict=False):
         # FL is deterministic: 1501.7 from both states (ours; the document's 2661.7 and

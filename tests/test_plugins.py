@@ -118,3 +118,43 @@ def test_spec_loading_and_registry_errors(monkeypatch):
     with pytest.raises(ControllerError, match="plugin 'broken'.*failed to load"), \
             pytest.warns(UserWarning):
         make_controller("broken", plant)
+
+
+def test_plugin_mujoco_plant_matches_its_model_and_is_balanced(plugin_path, monkeypatch,
+                                                               tmp_path):
+    """The plugin's own MJCF file and Params: MuJoCo's acceleration equals the plugin's
+    batch-first nominal model at random states, and its declared baseline balances it."""
+    import mujoco
+
+    monkeypatch.syspath_prepend(str(plugin_path))
+    assert "rod-pendulum" in plants.plant_names()
+    plant = plants.make("rod-pendulum", mass=1.3, damping=0.02)
+    model = plant.nominal
+    rng = np.random.default_rng(0)
+    x, u = rng.uniform(-1.5, 1.5, (20, 2)), rng.uniform(-4, 4, (20, 1))
+    for xi, ui, expected in zip(x, u, model(x, u), strict=True):
+        plant.set_state(xi)
+        plant.data.ctrl[:] = ui
+        mujoco.mj_forward(plant.model, plant.data)
+        assert plant.data.qacc[0] == pytest.approx(expected[1], rel=1e-9, abs=1e-9)
+    out = tmp_path / "rod"
+    done = _plantlab(plugin_path, "simulate", "rod-pendulum", "--set", "mass=1.3",
+                     "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    with np.load(out / "trajectory.npz") as z:
+        assert z["state"][0].tolist() == [0.3, 0.0]
+        assert np.abs(z["final_state"]).max() < 1e-3
+
+
+def test_plugin_controller_places_the_poles(plugin_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(plugin_path))
+    from plantlab_plugin_example import PolePlacement
+
+    plant = plants.make("cartpole")
+    law = PolePlacement.from_plant(plant, omega=5.0)
+    a, b = plant.linearize(plant.default_state(), np.zeros(1))
+    placed = np.sort(np.exp(-5.0 * plant.dt * np.linspace(1.0, 1.1, 4)))
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(a - b @ law.k).real), placed,
+                               rtol=1e-6)
+    with pytest.raises(ControllerError, match="omega only"):
+        make_controller("plantlab_plugin_example:PolePlacement", plant, gain=2.0)

@@ -2,6 +2,8 @@
 
 It registers, through entry points in its ``pyproject.toml``:
 
+- the MuJoCo plant ``rod-pendulum``: a rod balanced upright on a motorised hinge, its
+  own MJCF file beside this module, with a batch-first nominal model;
 - the plant ``double-integrator``: a unit mass on a frictionless rail, ``x'' = u / m``,
   integrated by plantlab's :class:`~plantlab.plants.model_plant.ModelPlant`;
 - the controller ``pole-placement``: state feedback ``u = -K (y - r)`` with the
@@ -11,20 +13,86 @@ It registers, through entry points in its ``pyproject.toml``:
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 import scipy.signal
 
 from plantlab.controllers.base import Controller, ControllerError
 from plantlab.experiments.framework import Context, Experiment, Result
 from plantlab.plants import make
+from plantlab.plants.base import JointStatePlant, Signal
 from plantlab.plants.errors import PlantError
 from plantlab.plants.metrics import saturated_samples
 from plantlab.plants.model_plant import ModelPlant
 from plantlab.plants.nominal import ControlAffineModel
 from plantlab.plants.plotting import plot_response
 from plantlab.plants.rollout import Scenario, rollout
+
+
+@dataclasses.dataclass(frozen=True)
+class RodParams:
+    """Physical parameters (SI): a uniform rod of ``mass`` and ``length`` on a hinge with
+    viscous ``damping`` (N m s/rad), driven by a torque within ``+/- torque_limit``."""
+
+    mass: float = 1.0
+    length: float = 0.5
+    damping: float = 0.0
+    torque_limit: float = 5.0
+    gravity: float = 9.81
+
+
+class RodPendulum(JointStatePlant):
+    """A rod on a motorised hinge: state ``[angle, rate]`` (angle from upright, rad),
+    input the hinge torque (N m); the outputs are the state."""
+
+    name = "rod-pendulum"
+    xml_file = str(Path(__file__).with_name("pendulum.xml"))
+    Params = RodParams
+    state_signal = Signal(("angle", "rate"), ("rad", "rad/s"))
+    input_signal = Signal(("torque",), ("N m",))
+    output_signal = state_signal
+    disturbance_signal = Signal(("torque_disturbance",), ("N m",))
+    disturbance_joints = ("hinge",)
+    default_dt = 0.01
+    default_substeps = 5
+    baseline = "lqr"
+    controller_defaults = {"lqr": {"q": (10.0, 1.0), "r": (0.1,)}}
+
+    def _edit_spec(self, spec: mujoco.MjSpec) -> None:
+        p = self.params
+        spec.option.gravity = [0.0, 0.0, -p.gravity]
+        rod = spec.body("rod")
+        rod.mass = p.mass
+        rod.ipos = [0.0, 0.0, p.length / 2]
+        rod.inertia = [p.mass * p.length**2 / 12, p.mass * p.length**2 / 12, 1e-6]
+        spec.geom("rod").fromto = [0, 0, 0, 0, 0, p.length]
+        spec.joint("hinge").damping = [p.damping, 0.0, 0.0]
+        spec.actuator("torque").ctrlrange = [-p.torque_limit, p.torque_limit]
+
+    def default_scenario(self) -> Scenario:
+        """Back upright from a 0.3 rad tilt."""
+        return Scenario(x0=[0.3, 0.0], duration=3.0)
+
+    @property
+    def nominal(self) -> ControlAffineModel:
+        """``I theta'' = m g (l/2) sin theta - b theta' + u`` with ``I = m l^2 / 3``."""
+        p = self.params
+        inertia = p.mass * p.length**2 / 3.0
+        weight = p.mass * p.gravity * p.length / 2.0
+
+        def f(x: np.ndarray) -> np.ndarray:
+            return np.stack([x[..., 1], (weight * np.sin(x[..., 0]) - p.damping * x[..., 1])
+                             / inertia], axis=-1)
+
+        gmat = np.array([[0.0], [1.0 / inertia]])
+        return ControlAffineModel(
+            f, lambda x: np.broadcast_to(gmat, np.shape(x)[:-1] + gmat.shape),
+            self.state_signal.names, self.input_signal.names,
+            description="rigid rod on a hinge, from the parameters")
 
 
 class DoubleIntegrator(ModelPlant):
