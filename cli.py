@@ -27,7 +27,7 @@ from plantlab.plants.outputs import check_output_file, staged_output
 from plantlab.plants.plotting import plot_response
 from plantlab.plants.trajectory import Trajectory, write_json
 from plantlab.plants.video import write_video
-from plantlab.studies import scenario
+from plantlab.studies import pneumatic_servo, scenario
 
 SUITES = ("plants", "identification", "nngpc", "adp", "enmpc")
 
@@ -209,10 +209,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("identify", "excite a plant, fit an NNARX model, validate it", cmd_identify)
     p.add_argument("plant", help=plant_help + "; single-input single-output only")
-    p.add_argument("--samples", type=int, default=3000, help="per dataset (train, validation)")
-    p.add_argument("--hidden", type=int, default=12, help="hidden units")
-    p.add_argument("--lags", default="4,4,1", help="n,m,d")
-    p.add_argument("--restarts", type=int, default=5, help="Levenberg-Marquardt restarts")
+    p.add_argument("--samples", type=int, default=pneumatic_servo.SAMPLES,
+                   help="per dataset (train, validation)")
+    p.add_argument("--hidden", type=int, default=pneumatic_servo.HIDDEN, help="hidden units")
+    p.add_argument("--lags", default=",".join(map(str, pneumatic_servo.LAGS.as_tuple())),
+                   help="n,m,d")
+    p.add_argument("--restarts", type=int, default=pneumatic_servo.RESTARTS,
+                   help="Levenberg-Marquardt restarts")
     p.add_argument("--sweep", help="hidden-unit counts to compare, e.g. 2,4,6,8,12,16")
     p.add_argument("--seed", type=int, default=0, help="excitation and training seed")
     p.add_argument("--out", required=True, help="output folder")

@@ -36,10 +36,9 @@ from plantlab.bench.common import emit, row  # noqa: E402
 from plantlab.bench.common import parser as bench_parser
 from plantlab.identification.collect import collect  # noqa: E402
 from plantlab.identification.dataset import Dataset  # noqa: E402
-from plantlab.identification.nnarx import Lags, NNARXModel, Scaling  # noqa: E402
+from plantlab.identification.nnarx import NNARXModel, Scaling  # noqa: E402
 from plantlab.identification.training import TrainingResult, train_lm, train_torch  # noqa: E402
-
-LAGS, HIDDEN, SAMPLES = Lags(4, 4, 1), 12, 3000
+from plantlab.studies.pneumatic_servo import HIDDEN, LAGS, SAMPLES  # noqa: E402
 
 
 def synthetic_data(samples: int = SAMPLES, noise: float = 0.02, seed: int = 0) -> Dataset:

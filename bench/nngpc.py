@@ -23,8 +23,8 @@ rows compare ours with each peer and with the targets (median <= 0.5 ms, p99 <= 
 gap <= 1e-6).
 
 The default model is NNARX(4,4,1) with 12 units identified on the MuJoCo pneumatic servo
-(:func:`plantlab.identification.pipeline.collect_and_fit`, one LM restart; ``--model`` loads a model
-file). ``--synthetic`` uses a seeded synthetic NNARX(4,4,1) with 12 tanh units and a
+(:func:`plantlab.identification.pipeline.collect_and_fit`, one LM restart; ``--model``
+loads a model file). ``--synthetic`` uses a seeded synthetic NNARX(4,4,1) with 12 tanh units and a
 pneumatic-like scaling (y_std 0.1 m, u_std 2 V): 8 units carry an orthogonally mixed
 integrating ARX (poles 0.995, 0.6, +/-0.67j; mildly saturating), 4 units are random.
 """
@@ -43,7 +43,8 @@ from plantlab.bench.common import parser as bench_parser
 from plantlab.bench.common import row
 from plantlab.controllers.nngpc import NNGPC, GPCCriterion
 from plantlab.controllers.optim import LinearConstraints, minimize_bfgs
-from plantlab.identification.nnarx import Lags, NNARXModel, Scaling
+from plantlab.identification.nnarx import NNARXModel, Scaling
+from plantlab.studies import pneumatic_servo as study
 
 LEVELS = (0.02, 0.05, -0.05, 0.1, -0.1, 0.2, -0.2, 0.24)
 TARGETS = {"median_ms": 0.5, "p99_ms": 2.0, "gap_max": 1e-6}
@@ -67,7 +68,7 @@ def pneumatic_like_model(seed: int = 0, hidden: int = 12, alpha: float = 0.25) -
     w1[8:] = rng.normal(0.0, 0.3, (hidden - 8, 9))
     w2[8:hidden] = rng.normal(0.0, 0.03, hidden - 8)
     w2[-1] = -w2[:hidden] @ np.tanh(w1[:, -1])
-    return NNARXModel(Lags(4, 4, 1), w1, w2, Scaling(0.0, 0.1, 0.0, 2.0),
+    return NNARXModel(study.LAGS, w1, w2, Scaling(0.0, 0.1, 0.0, 2.0),
                       {"dt": 0.1, "source": "plantlab.bench.nngpc.pneumatic_like_model",
                        "seed": seed})
 
@@ -76,7 +77,8 @@ def identified_model(seed: int = 0) -> NNARXModel:
     """NNARX(4,4,1), 12 units, identified on the MuJoCo pneumatic servo (one LM restart)."""
     from plantlab.identification.pipeline import collect_and_fit
 
-    return collect_and_fit("pneumatic", restarts=1, seed=seed).model
+    return collect_and_fit("pneumatic", study.SAMPLES, study.HIDDEN, study.LAGS, restarts=1,
+                           seed=seed).model
 
 
 def simulate(model: NNARXModel, controller: NNGPC, reference: np.ndarray,

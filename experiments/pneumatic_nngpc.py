@@ -39,7 +39,7 @@ def _rmse(traj: Trajectory) -> float:
 
 
 def plot_closed_loop(traj: Trajectory, path: Path) -> Path:
-    """Reference, output and input (the study's Fig. 3)."""
+    """Reference, output and input (the study's Fig. 3), the tuning in the title."""
     fig, (ax_y, ax_u) = plt.subplots(2, 1, figsize=(10, 5.5), sharex=True)
     ax_y.plot(traj.time, traj.reference[:, 0], "k--", lw=1.0, label="reference")
     ax_y.plot(traj.time, traj.output[:, 0], lw=1.4, label="piston position")
@@ -52,7 +52,9 @@ def plot_closed_loop(traj: Trajectory, path: Path) -> Path:
     ax_u.set_xlabel("time (s)")
     for ax in (ax_y, ax_u):
         ax.grid(alpha=0.3)
-    fig.suptitle("NNGPC on the MuJoCo pneumatic servo (N1=1, N2=10, Nu=2, rho=0.05)")
+    tuning = traj.metadata["controller"]
+    fig.suptitle("NNGPC on the MuJoCo pneumatic servo ("
+                 + ", ".join(f"{k}={tuning[k]:g}" for k in ("N1", "N2", "Nu", "rho")) + ")")
     fig.tight_layout()
     return save_figure(fig, path, dpi=110)
 

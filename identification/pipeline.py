@@ -29,9 +29,6 @@ from plantlab.identification.validation import nrmse, plot_validation, validate
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.trajectory import write_json
 
-#: default model orders: the pneumatic study's NNARX(4, 4, 1)
-DEFAULT_LAGS = Lags(4, 4, 1)
-
 
 @dataclasses.dataclass(frozen=True)
 class Identified:
@@ -45,9 +42,9 @@ class Identified:
 
 def collect_and_fit(
     plant_name: str,
-    samples: int = 3000,
-    hidden: int = 12,
-    lags: Lags = DEFAULT_LAGS,
+    samples: int,
+    hidden: int,
+    lags: Lags,
     restarts: int = 5,
     seed: int = 0,
     progress: bool = False,
@@ -85,9 +82,9 @@ def collect_and_fit(
 def identify(
     plant_name: str,
     out: Path,
-    samples: int = 3000,
-    hidden: int = 12,
-    lags: Lags = DEFAULT_LAGS,
+    samples: int,
+    hidden: int,
+    lags: Lags,
     restarts: int = 5,
     seed: int = 0,
     sweep: tuple[int, ...] = (),

@@ -16,6 +16,7 @@ from plantlab.identification.pipeline import collect_and_fit
 from plantlab.plants.metrics import rms, tracking_error
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory
+from plantlab.studies import pneumatic_servo as study
 from plantlab.studies.pneumatic_servo import step_overshoots, step_reference
 
 REQUIRED = {"one_step_nrmse", "simulation_nrmse", "tracking_rmse", "max_overshoot_pct", "u_min",
@@ -24,7 +25,8 @@ REQUIRED = {"one_step_nrmse", "simulation_nrmse", "tracking_rmse", "max_overshoo
 
 @pytest.fixture(scope="module")
 def identified():
-    return collect_and_fit("pneumatic", samples=1500, hidden=12, restarts=1, seed=0)
+    return collect_and_fit("pneumatic", samples=1500, hidden=study.HIDDEN, lags=study.LAGS,
+                           restarts=1, seed=0)
 
 
 def test_identified_model_predicts_well(identified):
