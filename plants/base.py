@@ -298,6 +298,63 @@ class SampledPlant:
         }
 
 
+class VectorStatePlant(SampledPlant):
+    """A sampled plant whose state is a plain vector (no MuJoCo): full-state output, box
+    input limits and a default initial state. Subclasses set the signals before calling
+    ``__init__`` and implement :meth:`_advance` on ``self._x`` (the held input is
+    ``self._u``, the disturbance ``self._w``), counting ``self._steps``.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time (s).
+    u_min, u_max : float or array_like
+        Input limits (saturated and reported).
+    x0 : array_like, optional
+        Default initial state (zeros).
+    noise_std, seed :
+        Measurement noise as for :class:`SampledPlant`.
+    """
+
+    def __init__(self, dt: float, u_min: Any = -np.inf, u_max: Any = np.inf,
+                 x0: Sequence[float] | None = None, noise_std: float | Sequence[float] = 0.0,
+                 seed: int | None = None) -> None:
+        super().__init__(dt, noise_std, seed)
+        lo = np.broadcast_to(np.asarray(u_min, float), (self.nu,)).copy()
+        hi = np.broadcast_to(np.asarray(u_max, float), (self.nu,)).copy()
+        if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo > hi):
+            raise PlantError(f"{self.name}: input limits need u_min <= u_max")
+        self._limits = (lo, hi)
+        self._x0 = np.zeros(self.nx) if x0 is None else self._check_vector(x0, self.nx, "x0")
+        self._x, self._u, self._steps = self._x0.copy(), np.zeros(self.nu), 0
+
+    @property
+    def time(self) -> float:
+        return self._steps * self.dt
+
+    def _input_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._limits
+
+    def default_state(self) -> np.ndarray:
+        return self._x0.copy()
+
+    def _restart(self) -> None:
+        self._steps = 0
+        self._u = np.zeros(self.nu)
+
+    def state(self) -> np.ndarray:
+        return self._x.copy()
+
+    def _write_state(self, x: np.ndarray) -> None:
+        self._x = x.copy()
+
+    def output(self) -> np.ndarray:
+        return self._x.copy()
+
+    def _apply_input(self, u: np.ndarray) -> None:
+        self._u = u
+
+
 class Plant(SampledPlant):
     """A MuJoCo plant sampled at ``dt`` with ``substeps`` physics steps per sample.
 

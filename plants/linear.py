@@ -14,12 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from plantlab.plants.base import SampledPlant, Signal
+from plantlab.plants.base import Signal, VectorStatePlant
 from plantlab.plants.errors import PlantError, check_finite
 from plantlab.plants.integrators import zoh
 
 
-class LinearPlant(SampledPlant):
+class LinearPlant(VectorStatePlant):
     """A linear time-invariant plant with full-state output.
 
     Parameters
@@ -59,46 +59,18 @@ class LinearPlant(SampledPlant):
         self.output_signal = self.state_signal
         self.input_signal = Signal(tuple(f"u{i + 1}" for i in range(m)), ("",) * m)
         self.disturbance_signal = Signal(tuple(f"w{i + 1}" for i in range(q)), ("",) * q)
-        super().__init__(dt, noise_std, seed)
+        self.u_limit = float(u_limit)
+        super().__init__(dt, -self.u_limit, self.u_limit, x0, noise_std, seed)
         self.continuous = continuous
         if continuous:
             self.ad, bd = zoh(self.a, np.hstack([self.b, self.e]), self.dt)
             self.bd, self.ed = bd[:, :m], bd[:, m:]
         else:
             self.ad, self.bd, self.ed = self.a, self.b, self.e
-        self.u_limit = float(u_limit)
-        self._limits = (np.full(m, -self.u_limit), np.full(m, self.u_limit))
-        self._x0 = np.zeros(n) if x0 is None else self._check_vector(x0, n, "x0")
-        self._x, self._u, self._k = self._x0.copy(), np.zeros(m), 0
-
-    @property
-    def time(self) -> float:
-        return self._k * self.dt
-
-    def _input_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._limits
-
-    def default_state(self) -> np.ndarray:
-        return self._x0.copy()
-
-    def _restart(self) -> None:
-        self._k = 0
-
-    def state(self) -> np.ndarray:
-        return self._x.copy()
-
-    def _write_state(self, x: np.ndarray) -> None:
-        self._x = x.copy()
-
-    def output(self) -> np.ndarray:
-        return self._x.copy()
-
-    def _apply_input(self, u: np.ndarray) -> None:
-        self._u = u
 
     def _advance(self) -> None:
         self._x = self.ad @ self._x + self.bd @ self._u + self.ed @ self._w
-        self._k += 1
+        self._steps += 1
 
     def linearize(self, x_eq: Sequence[float], u_eq: Sequence[float]
                   ) -> tuple[np.ndarray, np.ndarray]:

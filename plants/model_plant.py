@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from plantlab.plants.base import SampledPlant, Signal
+from plantlab.plants.base import Signal, VectorStatePlant
 from plantlab.plants.errors import PlantError
 from plantlab.plants.integrators import integrator
 from plantlab.plants.nominal import ControlAffineModel
@@ -27,7 +27,7 @@ StageCost = Callable[[np.ndarray, np.ndarray], np.ndarray]
 HOLDS = ("sample", "continuous")
 
 
-class ModelPlant(SampledPlant):
+class ModelPlant(VectorStatePlant):
     """A sampled ODE model with full-state output.
 
     Parameters
@@ -90,7 +90,7 @@ class ModelPlant(SampledPlant):
         self.disturbance_matrix = e
         self.disturbance_signal = Signal(tuple(f"w{i + 1}" for i in range(e.shape[1])),
                                          ("",) * e.shape[1])
-        super().__init__(dt, noise_std, seed)
+        super().__init__(dt, u_min, u_max, x0, noise_std, seed)
         if not (float(substeps) == int(substeps) >= 1):
             raise PlantError(f"{name}: substeps must be an integer >= 1, got {substeps!r}")
         if hold not in HOLDS:
@@ -99,45 +99,13 @@ class ModelPlant(SampledPlant):
         self._step = integrator(method)
         self.continuous_law = hold == "continuous"
         self.running_cost = running_cost
-        lo = np.broadcast_to(np.asarray(u_min, float), (m,)).copy()
-        hi = np.broadcast_to(np.asarray(u_max, float), (m,)).copy()
-        if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo > hi):
-            raise PlantError(f"{name}: input limits need u_min <= u_max")
-        self._limits = (lo, hi)
-        self._x0 = np.zeros(n) if x0 is None else self._check_vector(x0, n, "x0")
-        self._x = self._x0.copy()
-        self._u = np.zeros(m)
-        self._t = 0.0
         self._law: Callable[[np.ndarray], np.ndarray] | None = None
 
     # ------------------------------------------------------------------ interface
     @property
-    def time(self) -> float:
-        return self._t
-
-    @property
     def nominal(self) -> ControlAffineModel:
         """The model this plant integrates."""
         return self.model
-
-    def _input_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._limits
-
-    def default_state(self) -> np.ndarray:
-        return self._x0.copy()
-
-    def _restart(self) -> None:
-        self._t = 0.0
-        self._u = np.zeros(self.nu)
-
-    def state(self) -> np.ndarray:
-        return self._x.copy()
-
-    def _write_state(self, x: np.ndarray) -> None:
-        self._x = x.copy()
-
-    def output(self) -> np.ndarray:
-        return self._x.copy()
 
     def step(self, u: Sequence[float], w: Sequence[float] | None = None,
              law: Callable[[np.ndarray], np.ndarray] | None = None
@@ -149,9 +117,6 @@ class ModelPlant(SampledPlant):
             raise PlantError(f"{self.name}: hold='continuous' needs the law u(x) to step")
         self._law = law if self.continuous_law else None
         return super().step(u, w)
-
-    def _apply_input(self, u: np.ndarray) -> None:
-        self._u = u
 
     def _input_at(self, x: np.ndarray) -> np.ndarray:
         if self._law is None:
@@ -173,7 +138,7 @@ class ModelPlant(SampledPlant):
         for _ in range(self.substeps):
             z = self._step(rhs, z, h)
         self._x = z[:n].copy()
-        self._t += self.dt
+        self._steps += 1
         if cost is not None:
             self.stats = {"running_cost": float(z[n])}
 
