@@ -53,8 +53,6 @@ from plantlab.controllers.clf import CLFProblem
 from plantlab.controllers.enmpc import ENMPC, QuadraticStageCost
 from plantlab.controllers.guides import BernsteinGuide
 from plantlab.controllers.population import Budget, CMAESOptimiser, GeneticOptimiser, Optimiser
-from plantlab.plants.cartpole import CartPoleParams
-from plantlab.plants.nominal import ControlAffineModel
 from plantlab.plants.rollout import rollout
 from plantlab.studies import omni_enmpc as omni
 from plantlab.studies import pendulum_enmpc as pendulum
@@ -72,8 +70,6 @@ A_ZERO = 1e-30
 AT_START_TOL = 1e-6
 """IPOPT "ended at the warm start": ``max |theta - theta_last| <= AT_START_TOL * bound``."""
 
-SymbolicDynamics = Callable[[Any], tuple[Any, Any]]
-
 
 class Instant(NamedTuple):
     """One optimisation instant and the driving GA's result there."""
@@ -87,13 +83,12 @@ class Instant(NamedTuple):
 @dataclasses.dataclass
 class Family:
     """A problem family: instants, the controller that scores them (its own optimiser and
-    budget are the ``cma_es`` rows), the peer of the ms rows and the symbolic dynamics."""
+    budget are the ``cma_es`` rows) and the peer of the ms rows."""
 
     name: str
     controller: ENMPC
     instants: list[Instant]
     ms_peer: tuple[str, float]
-    dynamics: SymbolicDynamics
 
 
 # ----------------------------------------------------------------------- problems
@@ -122,8 +117,7 @@ def pendulum_family(order: int, count: int) -> Family:
     scorer = pendulum.enmpc(T_PENDULUM, order,
                             budget=pendulum.cma_budget(T_PENDULUM, order,
                                                        pendulum.CMA_BUDGET_MS))
-    return Family(f"pendulum_T{T_PENDULUM}_k{order}", scorer, instants,
-                  ("target", TARGET_MS), pendulum_dynamics_sx(CartPoleParams()))
+    return Family(f"pendulum_T{T_PENDULUM}_k{order}", scorer, instants, ("target", TARGET_MS))
 
 
 def omni_family(count: int) -> Family:
@@ -133,8 +127,7 @@ def omni_family(count: int) -> Family:
     driver.optimiser, driver.budget = GeneticOptimiser(), None
     instants = closed_loop_instants(driver, np.array(omni.TABLE4[0][0], float), count)
     scorer = omni.enmpc(budget=omni.cma_budget(omni.CMA_BUDGET_MS))
-    return Family("omni", scorer, instants, ("budget", omni.CMA_BUDGET_MS),
-                  omni_dynamics_sx(scorer.model))
+    return Family("omni", scorer, instants, ("budget", omni.CMA_BUDGET_MS))
 
 
 def optimiser_run(family: Family, optimiser: Optimiser, budget: Budget | None
@@ -151,61 +144,6 @@ def optimiser_run(family: Family, optimiser: Optimiser, budget: Budget | None
 
 
 # ----------------------------------------------------------------- CasADi / IPOPT
-def pendulum_dynamics_sx(params: CartPoleParams, printed: bool = False) -> SymbolicDynamics:
-    """Symbolic :func:`plantlab.plants.cartpole.pendulum_model`: ``x -> (f (2,), g (2, 1))``."""
-    m, l, grav = params.pole_mass, params.half_length, params.gravity
-    a = 1.0 / (m + params.cart_mass)
-    c = m * a if printed else m * a / 2.0
-
-    def dyn(x: Any) -> tuple[Any, Any]:
-        import casadi as ca
-
-        s, co = ca.sin(x[0]), ca.cos(x[0])
-        den = 4.0 / 3.0 - m * a * co**2
-        f = ca.vertcat(x[1], ((grav / l) * s - 2.0 * c * x[1] ** 2 * s * co) / den)
-        return f, ca.vertcat(0, -(a / l) * co / den)
-
-    return dyn
-
-
-def omni_dynamics_sx(model: ControlAffineModel) -> SymbolicDynamics:
-    """Symbolic :func:`plantlab.plants.omni.omni_model` read off ``model``: ``x -> (f (6,),
-    g (6, 3))``.
-
-    The damping and coupling constants of ``f`` are ``model.f`` at unit states; ``g`` is
-    ``model.g(0)`` with its ``x'`` and ``y'`` rows turned by the yaw ``x5`` (the wheel forces
-    turn with the body). :func:`check_dynamics` confirms both.
-    """
-    e = np.eye(6)
-    ct, cy, coupling = -model.f(e[1])[1], -model.f(e[5])[5], model.f(e[3] + e[5])[1]
-    g0 = np.asarray(model.g(np.zeros(6)), float)
-
-    def dyn(x: Any) -> tuple[Any, Any]:
-        import casadi as ca
-
-        f = ca.vertcat(x[1], -ct * x[1] + coupling * x[3] * x[5], x[3],
-                       -ct * x[3] - coupling * x[1] * x[5], x[5], -cy * x[5])
-        c, s = ca.cos(x[4]), ca.sin(x[4])
-        rows = [ca.DM(g0[i:i + 1]) for i in range(6)]
-        rows[1], rows[3] = c * rows[1] - s * rows[3], s * rows[1] + c * rows[3]
-        return f, ca.vertcat(*rows)
-
-    return dyn
-
-
-def check_dynamics(dynamics: SymbolicDynamics, controller: ENMPC, seed: int = 3) -> None:
-    """Raise ``ValueError`` unless ``dynamics`` matches ``controller.model`` at random states."""
-    import casadi as ca
-
-    x = ca.SX.sym("x", controller.n)
-    fun = ca.Function("fg", [x], list(dynamics(x)))
-    for xr in np.random.default_rng(seed).uniform(-2.0, 2.0, (5, controller.n)):
-        f, g = (np.asarray(v) for v in fun(xr))
-        if not (np.allclose(f.ravel(), controller.model.f(xr), rtol=1e-12, atol=1e-12)
-                and np.allclose(g, controller.model.g(xr), rtol=1e-12, atol=1e-12)):
-            raise ValueError(f"symbolic dynamics differ from {controller.model.description}")
-
-
 def guide_sx(guide: BernsteinGuide, x: Any, theta: Any) -> Any:
     """Symbolic ``xi(x, theta)`` of a :class:`BernsteinGuide`, shape ``(m,)``."""
     import casadi as ca
@@ -299,10 +237,11 @@ def projection_sx(controller: ENMPC) -> Callable[[Any, Any, Any], Any]:
     raise NotImplementedError("symbolic projection: no input limits, or a ball with m > 1")
 
 
-def symbolic_criterion(controller: ENMPC, dynamics: SymbolicDynamics) -> Any:
+def symbolic_criterion(controller: ENMPC) -> Any:
     """``casadi.Function (theta, x0, theta_last) -> J``: ``controller.horizon_cost`` symbolically.
 
-    Same Euler rollout over ``controller.horizon`` steps of ``T_o``, ``K_V(x) = {a.u <= b}``
+    Same model (its batch-first ``f``, ``g`` evaluated on CasADi symbols), Euler rollout over
+    ``controller.horizon`` steps of ``T_o``, ``K_V(x) = {a.u <= b}``
     from the quadratic CLF, the GPMN projection of the guide value, stage cost
     ``x'Qx + u'Ru`` (a :class:`QuadraticStageCost`) and ``(theta - theta_last)' Z (...)``.
     """
@@ -315,8 +254,9 @@ def symbolic_criterion(controller: ENMPC, dynamics: SymbolicDynamics) -> Any:
     big_p, q, r = (ca.DM(v) for v in (clf.p, controller.stage_cost.q, controller.stage_cost.r))
     project = projection_sx(controller)
     x, cost = x0, 0
+    model = controller.model
     for _ in range(controller.horizon):
-        f, g = dynamics(x)
+        f, g = model.f(x), model.g(x)
         vx = 2 * ca.mtimes(big_p, x)
         a, b = ca.mtimes(g.T, vx), -clf.sigma_scale * ca.dot(x, x) - ca.dot(vx, f)
         u = project(a, b, guide_sx(controller.guide, x, theta))
@@ -343,8 +283,7 @@ def ipopt_solver(family: Family) -> Any | None:
     import casadi as ca
 
     c = family.controller
-    check_dynamics(family.dynamics, c)
-    criterion = symbolic_criterion(c, family.dynamics)
+    criterion = symbolic_criterion(c)
     theta, params = ca.SX.sym("theta", c.p), ca.SX.sym("params", c.n + c.p)
     nlp = {"x": theta, "p": params, "f": criterion(theta, params[:c.n], params[c.n:])}
     return ca.nlpsol("enmpc_ipopt", "ipopt", nlp, IPOPT_OPTIONS)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import mujoco
 import numpy as np
 
+from plantlab.plants.arrays import components, matrix, namespace, stack
 from plantlab.plants.base import JointStatePlant, Signal
 from plantlab.plants.errors import PlantError
 from plantlab.plants.nominal import ControlAffineModel
@@ -129,24 +131,25 @@ class CartPole(JointStatePlant):
         inertia = m * (2 * l) ** 2 / 12.0 + m * l**2
         bc, bp = p.cart_damping, p.pole_damping
 
-        def inverse_mass(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            """Rows of ``M(theta)^-1`` (the mass matrix is 2 x 2: Cramer's rule)."""
-            c = np.cos(x[..., 1])
+        def terms(x: np.ndarray) -> tuple[Any, ...]:
+            """Components, ``M(theta)^-1`` (2 x 2: Cramer's rule) and the bias forces."""
+            xp = namespace(x)
+            _, theta, rate, pole_rate = components(x, 4)
+            c, s = xp.cos(theta), xp.sin(theta)
             coupling = m * l * c
             det = (big_m + m) * inertia - coupling**2
-            return inertia / det, -coupling / det, (big_m + m) / det
+            a11, a12, a22 = inertia / det, -coupling / det, (big_m + m) / det
+            r1 = m * l * s * pole_rate**2 - bc * rate
+            r2 = m * g * l * s - bp * pole_rate
+            return rate, pole_rate, a11, a12, a22, r1, r2
 
         def f(x: np.ndarray) -> np.ndarray:
-            a11, a12, a22 = inverse_mass(x)
-            r1 = m * l * np.sin(x[..., 1]) * x[..., 3] ** 2 - bc * x[..., 2]
-            r2 = m * g * l * np.sin(x[..., 1]) - bp * x[..., 3]
-            return np.stack([x[..., 2], x[..., 3], a11 * r1 + a12 * r2, a12 * r1 + a22 * r2],
-                            axis=-1)
+            rate, pole_rate, a11, a12, a22, r1, r2 = terms(x)
+            return stack([rate, pole_rate, a11 * r1 + a12 * r2, a12 * r1 + a22 * r2], x)
 
         def gfun(x: np.ndarray) -> np.ndarray:
-            a11, a12, _ = inverse_mass(x)
-            zero = np.zeros_like(a11)
-            return np.stack([zero, zero, a11, a12], axis=-1)[..., None]
+            _, _, a11, a12, _, _, _ = terms(x)
+            return matrix([[0.0], [0.0], [a11], [a12]], x)
 
         return ControlAffineModel(
             f, gfun, self.state_signal.names, ("force",),
@@ -166,16 +169,19 @@ def pendulum_model(params: CartPoleParams, printed: bool = True) -> ControlAffin
     a = 1.0 / (m + big_m)
     c = m * a if printed else m * a / 2.0
 
+    def den(x: np.ndarray) -> tuple[Any, Any, Any, Any]:
+        xp = namespace(x)
+        angle, rate = components(x, 2)
+        s, co = xp.sin(angle), xp.cos(angle)
+        return rate, s, co, 4.0 / 3.0 - m * a * co**2
+
     def f(x: np.ndarray) -> np.ndarray:
-        s, co = np.sin(x[..., 0]), np.cos(x[..., 0])
-        den = 4.0 / 3.0 - m * a * co**2
-        return np.stack([x[..., 1], ((g / l) * s - 2.0 * c * x[..., 1] ** 2 * s * co) / den],
-                        axis=-1)
+        rate, s, co, d = den(x)
+        return stack([rate, ((g / l) * s - 2.0 * c * rate**2 * s * co) / d], x)
 
     def gfun(x: np.ndarray) -> np.ndarray:
-        co = np.cos(x[..., 0])
-        den = 4.0 / 3.0 - m * a * co**2
-        return np.stack([np.zeros_like(co), -(a / l) * co / den], axis=-1)[..., None]
+        _, _, co, d = den(x)
+        return matrix([[0.0], [-(a / l) * co / d]], x)
 
     return ControlAffineModel(
         f, gfun, ("pole_angle", "pole_rate"), ("force",),

@@ -14,6 +14,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
+from plantlab.plants.arrays import components, matrix, namespace, stack
 from plantlab.plants.base import JointStatePlant, ModelKinematicsPlant, Signal
 from plantlab.plants.errors import PlantError
 from plantlab.plants.nominal import ControlAffineModel
@@ -114,16 +115,15 @@ class PlanarHelicopter(JointStatePlant):
         acc = p.thrust / p.mass
 
         def f(x: np.ndarray) -> np.ndarray:
-            zero = np.zeros_like(x[..., 0])
-            return np.stack([x[..., 1], acc * np.cos(x[..., 6]) * np.sin(x[..., 4]), x[..., 3],
-                             -acc * np.sin(x[..., 6]), x[..., 5], zero, x[..., 7], zero], axis=-1)
+            xp = namespace(x)
+            _, vx, _, vy, pitch, pitch_rate, roll, roll_rate = components(x, 8)
+            return stack([vx, acc * xp.cos(roll) * xp.sin(pitch), vy, -acc * xp.sin(roll),
+                          pitch_rate, 0.0, roll_rate, 0.0], x)
 
-        gmat = np.zeros((8, 2))
-        gmat[5, 0] = 1.0 / p.pitch_inertia
-        gmat[7, 1] = 1.0 / p.roll_inertia
+        rows = [[0.0, 0.0] for _ in range(8)]
+        rows[5][0], rows[7][1] = 1.0 / p.pitch_inertia, 1.0 / p.roll_inertia
         return ControlAffineModel(
-            f, lambda x: np.broadcast_to(gmat, np.shape(x)[:-1] + gmat.shape),
-            self.state_signal.names, self.input_signal.names,
+            f, lambda x: matrix(rows, x), self.state_signal.names, self.input_signal.names,
             description="hover model of SPEC §2 Ex. 3 (no coupling terms)")
 
 

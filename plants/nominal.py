@@ -7,6 +7,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from plantlab.plants.arrays import is_symbolic
 from plantlab.plants.errors import PlantError
 from plantlab.plants.integrators import integrator
 
@@ -16,7 +17,9 @@ class ControlAffineModel:
     """A control-affine ODE ``x' = f(x) + g(x) u`` with named states and inputs.
 
     ``f`` and ``g`` are written batch-first: they take states of shape ``(..., n)`` (one
-    state or any batch of them) and return ``(..., n)`` and ``(..., n, m)``.
+    state or any batch of them) and return ``(..., n)`` and ``(..., n, m)``; written with
+    :mod:`plantlab.plants.arrays`, they also take a CasADi column and return CasADi
+    expressions (what an NLP solver needs).
 
     Attributes
     ----------
@@ -48,13 +51,18 @@ class ControlAffineModel:
         return len(self.input_names)
 
     def __call__(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """``x' = f(x) + g(x) u`` for ``x (..., n)`` and ``u (..., m)``."""
+        """``x' = f(x) + g(x) u`` for ``x (..., n)`` and ``u (..., m)`` (or CasADi columns)."""
+        if is_symbolic(x) or is_symbolic(u):
+            import casadi
+
+            return self.f(x) + casadi.mtimes(self.g(x), u)
         u = np.asarray(u, dtype=float)
         return self.f(x) + np.einsum("...nm,...m->...n", self.g(x), u)
 
     def step(self, x: np.ndarray, u: np.ndarray, h: float, method: str = "rk4") -> np.ndarray:
         """One integrator step of length ``h`` with ``u`` held (``"rk4"`` or ``"euler"``)."""
-        return integrator(method)(lambda z: self(z, u), np.asarray(x, dtype=float), h)
+        x = x if is_symbolic(x) else np.asarray(x, dtype=float)
+        return integrator(method)(lambda z: self(z, u), x, h)
 
     def linearize(
         self, x: np.ndarray, u: np.ndarray, eps: float = 1e-6

@@ -65,6 +65,7 @@ import types
 import mujoco
 import numpy as np
 
+from plantlab.plants.arrays import components, matrix, namespace, stack
 from plantlab.plants.base import Plant, Signal
 from plantlab.plants.errors import PlantError
 from plantlab.plants.nominal import ControlAffineModel
@@ -182,17 +183,15 @@ def omni_model(
     ct, cy, kt, ky, c = translational_damping, yaw_damping, translational_gain, yaw_gain, coupling
 
     def f(x: np.ndarray) -> np.ndarray:
-        x2, x4, x6 = x[..., 1], x[..., 3], x[..., 5]
-        return np.stack([x2, -ct * x2 + c * x4 * x6, x4, -ct * x4 - c * x2 * x6, x6,
-                         -cy * x6], axis=-1)
+        _, x2, _, x4, _, x6 = components(x, 6)
+        return stack([x2, -ct * x2 + c * x4 * x6, x4, -ct * x4 - c * x2 * x6, x6, -cy * x6], x)
 
     def g(x: np.ndarray) -> np.ndarray:
-        out = np.zeros(np.shape(x)[:-1] + (6, alpha.size))
-        angle = np.asarray(x)[..., 4:5] + alpha
-        out[..., 1, :] = kt * np.cos(angle)
-        out[..., 3, :] = kt * np.sin(angle)
-        out[..., 5, :] = -ky
-        return out
+        xp = namespace(x)
+        phi = components(x, 6)[4]
+        zero = [0.0] * alpha.size
+        return matrix([zero, [kt * xp.cos(phi + a) for a in alpha], zero,
+                       [kt * xp.sin(phi + a) for a in alpha], zero, [-ky] * alpha.size], x)
 
     return ControlAffineModel(
         f, g, OmniRobot.state_signal.names, OmniRobot.input_signal.names,

@@ -1,4 +1,5 @@
-"""bench.enmpc: the symbolic (CasADi) ENMPC criterion equals ENMPC.horizon_cost."""
+"""bench.enmpc: the symbolic (CasADi) ENMPC criterion, built from the same batch-first
+models evaluated on CasADi symbols, equals ENMPC.horizon_cost."""
 
 from __future__ import annotations
 
@@ -7,7 +8,6 @@ import pytest
 
 from plantlab.bench import enmpc as bench
 from plantlab.controllers.clf import project_rows
-from plantlab.plants.cartpole import CartPoleParams
 from plantlab.studies import omni_enmpc as omni_study
 from plantlab.studies import pendulum_enmpc as pendulum_study
 
@@ -15,23 +15,18 @@ ca = pytest.importorskip("casadi")
 
 
 def _cases():
-    omni = omni_study.enmpc()
     x0 = pendulum_study.X0
     return [
-        (pendulum_study.enmpc(1.5, 1), bench.pendulum_dynamics_sx(CartPoleParams()),
-         np.array(x0[0]), 30.0),
-        (pendulum_study.enmpc(1.5, 2), bench.pendulum_dynamics_sx(CartPoleParams()),
-         np.array(x0[1]), 30.0),
-        (omni, bench.omni_dynamics_sx(omni.model), np.array(omni_study.TABLE4[7][0], float),
-         10.0),
+        (pendulum_study.enmpc(1.5, 1), np.array(x0[0]), 30.0),
+        (pendulum_study.enmpc(1.5, 2), np.array(x0[1]), 30.0),
+        (omni_study.enmpc(), np.array(omni_study.TABLE4[7][0], float), 10.0),
     ]
 
 
 @pytest.mark.parametrize("case", range(3))
 def test_symbolic_criterion_equals_horizon_cost(case):
-    controller, dynamics, x0, scale = _cases()[case]
-    bench.check_dynamics(dynamics, controller)
-    criterion = bench.symbolic_criterion(controller, dynamics)
+    controller, x0, scale = _cases()[case]
+    criterion = bench.symbolic_criterion(controller)
     rng = np.random.default_rng(case)
     thetas = rng.uniform(-scale, scale, (12, controller.p))
     thetas[0] = 0.0  # the PMN warm start: xi = 0
