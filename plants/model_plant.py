@@ -47,7 +47,11 @@ class ModelPlant(VectorStatePlant):
     u_min, u_max : float or array_like
         Input limits (default none); inputs outside are saturated and reported.
     disturbance_matrix : array_like, optional
-        ``E`` of shape ``(n, nw)``: the disturbance enters as ``E w`` (default: none).
+        ``E`` of shape ``(n, nw)``: the disturbance enters the ODE as ``E w`` (default:
+        none).
+    additive_disturbance : bool
+        Instead, the disturbance is a state-sized vector added after each sample,
+        ``x(k+1) = F(x(k), u(k)) + w(k)`` (the robust-MPC studies' model).
     running_cost : callable, optional
         ``l(x, u)`` integrated with the state (see the module docstring).
     noise_std, seed :
@@ -70,6 +74,7 @@ class ModelPlant(VectorStatePlant):
         u_min: Any = -np.inf,
         u_max: Any = np.inf,
         disturbance_matrix: Any = None,
+        additive_disturbance: bool = False,
         running_cost: StageCost | None = None,
         noise_std: float | Sequence[float] = 0.0,
         seed: int | None = None,
@@ -87,9 +92,14 @@ class ModelPlant(VectorStatePlant):
             disturbance_matrix, float)
         if e.ndim != 2 or e.shape[0] != n or not np.all(np.isfinite(e)):
             raise PlantError(f"{name}: disturbance_matrix must be finite with {n} rows")
+        if additive_disturbance and e.shape[1]:
+            raise PlantError(f"{name}: give a disturbance_matrix or additive_disturbance")
         self.disturbance_matrix = e
-        self.disturbance_signal = Signal(tuple(f"w{i + 1}" for i in range(e.shape[1])),
-                                         ("",) * e.shape[1])
+        self.additive_disturbance = bool(additive_disturbance)
+        self.disturbance_signal = (
+            Signal(tuple(f"w_{s}" for s in model.state_names), self.state_signal.units)
+            if additive_disturbance else
+            Signal(tuple(f"w{i + 1}" for i in range(e.shape[1])), ("",) * e.shape[1]))
         super().__init__(dt, u_min, u_max, x0, noise_std, seed)
         if not (float(substeps) == int(substeps) >= 1):
             raise PlantError(f"{name}: substeps must be an integer >= 1, got {substeps!r}")
@@ -125,7 +135,7 @@ class ModelPlant(VectorStatePlant):
 
     def _advance(self) -> None:
         h = self.dt / self.substeps
-        drift = self.disturbance_matrix @ self._w
+        drift = 0.0 if self.additive_disturbance else self.disturbance_matrix @ self._w
         n, cost = self.nx, self.running_cost
 
         def rhs(z: np.ndarray) -> np.ndarray:
@@ -137,7 +147,7 @@ class ModelPlant(VectorStatePlant):
         z = self._x if cost is None else np.append(self._x, 0.0)
         for _ in range(self.substeps):
             z = self._step(rhs, z, h)
-        self._x = z[:n].copy()
+        self._x = z[:n] + self._w if self.additive_disturbance else z[:n].copy()
         self._steps += 1
         if cost is not None:
             self.stats = {"running_cost": float(z[n])}
@@ -145,4 +155,5 @@ class ModelPlant(VectorStatePlant):
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "model": self.model.description, "method": self.method,
                 "substeps": self.substeps, "hold": self.hold,
+                "additive_disturbance": self.additive_disturbance,
                 "running_cost": self.running_cost is not None}
