@@ -29,7 +29,7 @@ from plantlab.plants.trajectory import Trajectory, write_json
 from plantlab.plants.video import write_video
 from plantlab.studies import pneumatic_servo, scenario
 
-SUITES = ("plants", "identification", "nngpc", "adp", "enmpc")
+SUITES = ("plants", "identification", "nngpc", "adp", "enmpc", "robust_mpc")
 
 
 class UsageError(PlantlabError):

@@ -11,20 +11,24 @@ sampled nominal model (:func:`sampled_map`: RK4 substeps of a batch-first
   ``r_j = gamma (L^j - 1) / (L - 1)`` (``j gamma`` for ``L = 1``), and the tightened boxes
   ``X_j = X ~ B(r_j)`` (for a box: every side moved in by ``r_j``).
 - :func:`terminal_set`: the auxiliary law ``kappa_f(x) = -K x`` (discrete LQR of the
-  linearisation), ``V_f = x'Px`` (its Riccati solution), ``Phi = {V_f <= alpha}`` with
+  linearisation), ``V_f = x'Px`` (decreasing by ``(1 + margin) l`` on the linearisation
+  under ``kappa_f``), ``Phi = {V_f <= alpha}`` with
   ``alpha`` as large as the conditions of Assumption 4 allow (``Phi`` inside ``X_{N-1}``,
   ``kappa_f(Phi)`` inside ``U``, ``V_f(F(x, kappa_f)) - V_f <= -l(x, kappa_f)`` on ``Phi``,
   each checked numerically), ``X_f = {V_f <= alpha_v}`` (Remark 5) and ``L_v``.
 - :func:`admissible_gamma`: the largest ``gamma`` for which the shifted sequence stays
-  feasible, ``L_v L^(N-1) gamma <= alpha - alpha_v`` (with the tightening's effect on
-  ``alpha`` taken into account).
+  feasible, ``L_v L^(N-1) gamma <= alpha - alpha_v`` for Algorithm 1 and
+  ``L_v L^(N-M) (L^M - 1)/(L - 1) gamma <= alpha - alpha_M`` for Algorithm 2 (with the
+  tightening's effect on ``alpha`` taken into account; :func:`terminal_level` gives
+  ``alpha_M``, the level ``kappa_f`` reaches from ``Phi`` in ``M`` samples).
 - :class:`RobustMPC`: the FHOCP solved by CasADi + IPOPT (multiple shooting on the plant's
   own model evaluated on CasADi symbols, exact derivatives, warm start by shifting).
   ``M = 1`` is Algorithm 1; ``M > 1`` Algorithm 2 (our reconstruction, docs/robust-mpc.md):
   the nominal state is reset to the measured one only every ``M`` samples, in between the
   controller re-optimises from the nominal state with the control horizon shrinking to the
-  reset's terminal time and ``kappa_f`` beyond it, the tightening counted from the reset.
-  ``tightened=False`` gives the nominal NMPC baseline (same cost and terminal set). An
+  reset's terminal time (where ``V_f <= alpha_M``) and ``kappa_f`` beyond it, the
+  tightening counted from the reset. Zero radii give the nominal NMPC baseline (same cost
+  and terminal set). An
   infeasible FHOCP is a reported status; the fallback applies the shifted previous sequence
   (then ``kappa_f``) and the event is counted.
 """
@@ -34,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import weakref
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -46,8 +51,13 @@ from plantlab.plants.nominal import ControlAffineModel
 
 SampledMap = Callable[[Any, Any], Any]
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                 "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6,
-                 "ipopt.max_iter": 200, "ipopt.warm_start_init_point": "yes"}
+                 "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6, "ipopt.max_iter": 200,
+                 "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+                 "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+                 "ipopt.warm_start_slack_bound_push": 1e-6}
+"""IPOPT for warm-started receding-horizon solves: the barrier starts small and the warm
+start is pushed only ``1e-6`` off its bounds (on the cart-pole at ``N = 20`` these halve
+the iterations of IPOPT's defaults: median 3 instead of 5, bench/robust_mpc.py)."""
 
 
 # ------------------------------------------------------------------------------ sets
@@ -212,7 +222,8 @@ class TerminalSet:
         Remark 5's analytic choice ``alpha / (1 + lambda_min(Q) / lambda_max(P))`` (valid,
         checked, and far more conservative).
     lipschitz_v : float
-        ``L_v = 2 lambda_max(P) sqrt(alpha / lambda_min(P))``, of ``V_f`` on ``Phi``.
+        ``L_v = max_Phi |grad V_f| = max_Phi 2 |Px| = 2 sqrt(alpha lambda_max(P))``, the
+        Lipschitz constant of ``V_f`` on ``Phi`` (convex, so the mean-value theorem applies).
     limits : dict
         The largest ``alpha`` each condition allows (``box``, ``input``, ``decrease``).
     checks : dict
@@ -322,7 +333,7 @@ def terminal_set(F: SampledMap, q: Any, r: Any, x_box: Box, u_box: Box,
     eig_p = np.linalg.eigvalsh(p)
     remark5 = alpha / (1.0 + np.linalg.eigvalsh(q).min() / eig_p.max())
     alpha_v = min(alpha, (1.0 + 1e-6) * largest_value_after(F, p, k, alpha, 1, samples, rng))
-    lipschitz_v = float(2.0 * eig_p.max() * math.sqrt(alpha / eig_p.min()))
+    lipschitz_v = float(2.0 * math.sqrt(alpha * eig_p.max()))
     checks = _terminal_checks(F, p, k, q, r, alpha, max(alpha_v, remark5), x_box, u_box,
                               u_bound, samples, rng)
     return TerminalSet(p, k, float(alpha), float(alpha_v), float(remark5), lipschitz_v,
@@ -332,8 +343,8 @@ def terminal_set(F: SampledMap, q: Any, r: Any, x_box: Box, u_box: Box,
 def largest_value_after(F: SampledMap, p: np.ndarray, k: np.ndarray, alpha: float,
                         steps: int, samples: int, rng: np.random.Generator) -> float:
     """``max V_f`` over ``Phi = {V_f <= alpha}`` after ``steps`` samples of the nominal loop
-    under ``kappa_f``: sampled (inside and on the shell), then maximised locally (SLSQP
-    inside ``Phi``) from the three worst samples."""
+    under ``kappa_f``: sampled (inside and on the shell), then maximised locally inside
+    ``Phi`` from the three largest samples (:func:`maximise_in_ellipsoid`)."""
 
     def after(x: np.ndarray) -> np.ndarray:
         for _ in range(steps):
@@ -342,13 +353,31 @@ def largest_value_after(F: SampledMap, p: np.ndarray, k: np.ndarray, alpha: floa
 
     pts = np.vstack([_ellipsoid_points(p, alpha, samples, rng),
                      _ellipsoid_points(p, alpha, samples, rng, shell=True)])
-    values = after(pts)
-    best = float(values.max())
+    return maximise_in_ellipsoid(after, p, alpha, pts)
+
+
+def maximise_in_ellipsoid(fun: Callable[[np.ndarray], np.ndarray], p: np.ndarray,
+                          alpha: float, pts: np.ndarray, starts: int = 3) -> float:
+    """The largest ``fun`` (batched: rows to values) over samples ``pts`` of
+    ``{x'Px <= alpha}``, then over SLSQP local maximisations inside it from the ``starts``
+    best samples (gradients by central differences in one batched call; a search that
+    fails or leaves the ellipsoid is ignored)."""
+    values = fun(pts)
+    best = float(np.max(values))
+    n = p.shape[0]
+
+    def negative(z: np.ndarray) -> tuple[float, np.ndarray]:
+        eps = 1e-7 * max(1.0, float(np.linalg.norm(z)))
+        probe = np.vstack([z, z + eps * np.eye(n), z - eps * np.eye(n)])
+        with np.errstate(all="ignore"):
+            out = fun(probe)
+        return -float(out[0]), -(out[1:n + 1] - out[n + 1:]) / (2 * eps)
+
     inside = {"type": "ineq", "fun": lambda x: alpha - x @ p @ x, "jac": lambda x: -2 * p @ x}
-    for x in pts[np.argsort(values)[::-1][:3]]:
-        res = scipy.optimize.minimize(lambda z: -float(after(z[None])[0]), x, method="SLSQP",
+    for x in pts[np.argsort(values)[::-1][:starts]]:
+        res = scipy.optimize.minimize(negative, x, jac=True, method="SLSQP",
                                       constraints=[inside])
-        if res.success and res.x @ p @ res.x <= alpha * (1 + 1e-9):
+        if res.success and np.isfinite(res.fun) and res.x @ p @ res.x <= alpha * (1 + 1e-9):
             best = max(best, -float(res.fun))
     return best
 
@@ -358,23 +387,13 @@ def _terminal_checks(F: SampledMap, p: np.ndarray, k: np.ndarray, q: np.ndarray,
                      u_bound: float | None, samples: int, rng: np.random.Generator
                      ) -> dict[str, float]:
     """Largest violation of each terminal condition on fresh samples of ``Phi`` and its
-    shell, the decrease also maximised locally (SLSQP inside ``Phi``) from the worst."""
+    shell, the decrease also maximised locally (:func:`maximise_in_ellipsoid`)."""
     pts = np.vstack([_ellipsoid_points(p, alpha, samples, rng),
                      _ellipsoid_points(p, alpha, samples, rng, shell=True)])
     u = -pts @ k.T
     nxt = F(pts, u)
-    margin = decrease_margin(F, p, k, q, r, pts)
-
-    def negative_margin(x: np.ndarray) -> float:
-        return -float(decrease_margin(F, p, k, q, r, x[None])[0])
-
-    inside = {"type": "ineq", "fun": lambda x: alpha - x @ p @ x, "jac": lambda x: -2 * p @ x}
-    refined = margin.max()
-    for x in pts[np.argsort(margin)[::-1][:3]]:
-        res = scipy.optimize.minimize(negative_margin, x, method="SLSQP",
-                                      constraints=[inside])
-        if res.success and res.x @ p @ res.x <= alpha * (1 + 1e-9):
-            refined = max(refined, -res.fun)
+    refined = maximise_in_ellipsoid(lambda x: decrease_margin(F, p, k, q, r, x), p, alpha,
+                                    pts)
     v_next = np.einsum("bi,ij,bj->b", nxt, p, nxt)
     checks = {
         "decrease": float(refined),
@@ -389,16 +408,55 @@ def _terminal_checks(F: SampledMap, p: np.ndarray, k: np.ndarray, q: np.ndarray,
 
 
 # -------------------------------------------------------------------- admissible gamma
+@dataclasses.dataclass(frozen=True)
+class Admissible:
+    """``gamma_max`` of Algorithm 1 (``steps = 1``) or Algorithm 2 and the ingredients at it.
+
+    Attributes
+    ----------
+    gamma : float
+        The largest admissible ``|w|``.
+    terminal : TerminalSet
+        The terminal set for ``X_{N-1}`` tightened at ``gamma``.
+    level : float
+        ``alpha_M``, the terminal constraint ``V_f <= alpha_M`` at the reset's terminal
+        time: the largest ``V_f`` after ``M`` samples of ``kappa_f`` from ``Phi``
+        (``alpha_v`` for ``M = 1``).
+    steps : int
+        ``M``.
+    growth : float
+        ``L^(N-M) (L^M - 1) / (L - 1)``: the deviation at the old terminal time per unit
+        ``gamma``.
+    """
+
+    gamma: float
+    terminal: TerminalSet
+    level: float
+    steps: int
+    growth: float
+
+
+def terminal_level(F: SampledMap, terminal: TerminalSet, steps: int, samples: int = 2000,
+                   seed: int = 0) -> float:
+    """``alpha_M``: the largest ``V_f`` after ``steps`` samples of ``kappa_f`` from ``Phi``
+    (times ``1 + 1e-6``; ``alpha_v`` for one step), never above ``alpha_v``."""
+    if steps == 1:
+        return terminal.alpha_v
+    rng = np.random.default_rng(seed)
+    after = largest_value_after(F, terminal.p, terminal.k, terminal.alpha, steps, samples, rng)
+    return min(terminal.alpha_v, (1.0 + 1e-6) * after)
+
+
 def admissible_gamma(F: SampledMap, q: Any, r: Any, x_box: Box, u_box: Box,
                      lipschitz: float, horizon: int, u_bound: float | None = None,
                      steps: int = 1, samples: int = 2000, seed: int = 0, margin: float = 0.1
-                     ) -> tuple[float, TerminalSet]:
+                     ) -> Admissible:
     """``gamma_max``: the largest ``gamma`` with
-    ``L_v L^(N-1) (L^M - 1)/(L - 1) gamma <= alpha - alpha_v^(M)`` (``M = steps``,
-    ``alpha_v^(M)`` the largest ``V_f`` after ``M`` samples of ``kappa_f`` from ``Phi``: the
-    recursive-feasibility condition of the shifted sequence, docs/robust-mpc.md), where
-    ``alpha`` itself shrinks with ``gamma`` once ``Phi`` no longer fits the tightened box
-    ``X_{N-1}``. Returns it and the terminal set at ``gamma_max``.
+    ``L_v L^(N-M) (L^M - 1)/(L - 1) gamma <= alpha - alpha_M`` (``M = steps``; for ``M = 1``
+    ``L_v L^(N-1) gamma <= alpha - alpha_v``): the candidate at the next reset (the old plan
+    shifted by ``M``, then ``kappa_f``) keeps its state at the old terminal time inside
+    ``Phi``, hence reaches ``{V_f <= alpha_M}`` (docs/robust-mpc.md). ``alpha`` itself
+    shrinks with ``gamma`` once ``Phi`` no longer fits the tightened box ``X_{N-1}``.
 
     The condition is linear in ``gamma`` while ``alpha`` is fixed by the input and decrease
     conditions (closed form); only where the tightened box binds is ``gamma`` found by
@@ -407,42 +465,119 @@ def admissible_gamma(F: SampledMap, q: Any, r: Any, x_box: Box, u_box: Box,
     Raises
     ------
     ControllerError
-        If no positive ``gamma`` is admissible.
+        If no positive ``gamma`` is admissible or ``steps`` is not in ``1 .. horizon``.
     """
+    if not 1 <= steps <= horizon:
+        raise ControllerError(f"need 1 <= steps <= horizon, got {steps}, {horizon}")
     radius_factor = float(tightening_radii(1.0, lipschitz, horizon)[-1])
-    growth = lipschitz ** (horizon - 1) * float(tightening_radii(1.0, lipschitz,
-                                                                 steps + 1)[-1])
-    rng = np.random.default_rng(seed)
+    growth = lipschitz ** (horizon - steps) * float(tightening_radii(1.0, lipschitz,
+                                                                     steps + 1)[-1])
 
-    def solve(gamma: float) -> tuple[float, TerminalSet] | None:
-        """The terminal set at ``gamma`` and the ``gamma`` its slack admits."""
+    def solve(gamma: float) -> tuple[float, TerminalSet, float] | None:
+        """The ``gamma`` the terminal set at ``gamma`` admits, the set and ``alpha_M``."""
         try:
             term = terminal_set(F, q, r, x_box.shrink(gamma * radius_factor), u_box, u_bound,
                                 samples, seed, margin)
         except ControllerError:
             return None
-        contracted = term.alpha_v if steps == 1 else (1.0 + 1e-6) * largest_value_after(
-            F, term.p, term.k, term.alpha, steps, samples, rng)
-        return (term.alpha - contracted) / (term.lipschitz_v * growth), term
+        level = terminal_level(F, term, steps, samples, seed)
+        return (term.alpha - level) / (term.lipschitz_v * growth), term, level
 
     first = solve(0.0)
     if first is None or first[0] <= 0:
         raise ControllerError("no positive disturbance bound is admissible")
-    candidate, term = first
+    candidate = first[0]
     at_candidate = solve(candidate)
     if at_candidate is not None and at_candidate[0] >= candidate:
-        return candidate, at_candidate[1]
-    lo, hi, best = 0.0, candidate, term
-    for _ in range(16):  # the tightened box binds: bisection on gamma
+        return Admissible(candidate, at_candidate[1], at_candidate[2], steps, growth)
+    lo, hi, best = 0.0, candidate, first
+    while hi - lo > 1e-3 * hi:  # the tightened box binds: bisection on gamma
         mid = 0.5 * (lo + hi)
         found = solve(mid)
         if found is not None and found[0] >= mid:
-            lo, best = mid, found[1]
+            lo, best = mid, found
         else:
             hi = mid
     if lo <= 0:
         raise ControllerError("no positive disturbance bound is admissible")
-    return lo, best
+    return Admissible(lo, best[1], best[2], steps, growth)
+
+
+# ---------------------------------------------------------------------- transcription
+class Transcription:
+    """The FHOCP as a CasADi NLP (SX, multiple shooting, exact derivatives, IPOPT):
+    variables ``X (n, N+1)`` and ``U (m, N)``, parameter ``x0``, cost
+    ``sum_k x_k'Qx_k + u_k'Ru_k + x_N'Px_N``, constraints ``x_0 = x0``,
+    ``x_{k+1} = F(x_k, u_k)``, ``u_k + K x_k`` (tail rows), ``x_k'Px_k`` (terminal rows)
+    and ``|u_k|^2`` (ball rows, unbounded without a ball). Everything a method or
+    disturbance level changes (the tightening, the control horizon, the terminal level)
+    is in the bounds, so one transcription serves them all; :func:`transcription` caches
+    them. :attr:`nlp` is the CasADi NLP dict (``x``, ``p``, ``f``, ``g``) for other solvers.
+    """
+
+    def __init__(self, F: SampledMap, n: int, m: int, horizon: int, q: np.ndarray,
+                 r: np.ndarray, p: np.ndarray, k: np.ndarray) -> None:
+        import casadi as ca
+
+        xs, us, x0 = ca.SX.sym("X", n, horizon + 1), ca.SX.sym("U", m, horizon), \
+            ca.SX.sym("x0", n)
+        qd, rd, pd, kd = (ca.DM(v) for v in (q, r, p, k))
+        cost = sum(ca.bilin(qd, xs[:, i], xs[:, i]) + ca.bilin(rd, us[:, i], us[:, i])
+                   for i in range(horizon)) + ca.bilin(pd, xs[:, horizon], xs[:, horizon])
+        self.rows = {
+            "dynamics": ca.vertcat(xs[:, 0] - x0, *[xs[:, i + 1] - F(xs[:, i], us[:, i])
+                                                    for i in range(horizon)]),
+            "tail": ca.vertcat(*[us[:, i] + ca.mtimes(kd, xs[:, i]) for i in range(horizon)]),
+            "terminal": ca.vertcat(*[ca.bilin(pd, xs[:, i], xs[:, i])
+                                     for i in range(1, horizon + 1)]),
+            "ball": ca.vertcat(*[ca.dot(us[:, i], us[:, i]) for i in range(horizon)])}
+        self.symbols = (xs, us, x0)
+        self.nlp = {"x": ca.vertcat(ca.vec(xs), ca.vec(us)), "p": x0, "f": cost,
+                    "g": ca.vertcat(*self.rows.values())}
+        self.solver = ca.nlpsol("robust_mpc", "ipopt", self.nlp, IPOPT_OPTIONS)
+        self._phase1: Any = None
+
+    def phase1(self) -> Any:
+        """The phase-1 NLP (built on first use): the same rows with the state boxes and
+        terminal rows relaxed by slacks ``S (n, N+1) >= 0``, ``T (N,) >= 0``; minimises
+        ``sum S + sum T``. Rows: dynamics, tail, terminal ``- T``, ball, ``X - S``,
+        ``X + S``."""
+        if self._phase1 is None:
+            import casadi as ca
+
+            xs, us, x0 = self.symbols
+            slack = ca.SX.sym("S", *xs.shape)
+            level = ca.SX.sym("T", us.shape[1])
+            g = self.rows
+            self._phase1 = ca.nlpsol(
+                "robust_mpc_phase1", "ipopt",
+                {"x": ca.vertcat(ca.vec(xs), ca.vec(us), ca.vec(slack), level), "p": x0,
+                 "f": ca.sum1(ca.vec(slack)) + ca.sum1(level),
+                 "g": ca.vertcat(g["dynamics"], g["tail"], g["terminal"] - level, g["ball"],
+                                 ca.vec(xs) - ca.vec(slack), ca.vec(xs) + ca.vec(slack))},
+                {**IPOPT_OPTIONS, "ipopt.tol": 1e-10})
+        return self._phase1
+
+
+_TRANSCRIPTIONS: weakref.WeakKeyDictionary[ControlAffineModel, dict[tuple, Transcription]] = (
+    weakref.WeakKeyDictionary())
+
+
+def transcription(model: ControlAffineModel, dt: float, substeps: int, horizon: int,
+                  q: np.ndarray, r: np.ndarray, terminal: TerminalSet) -> Transcription:
+    """The :class:`Transcription` of ``model`` sampled at ``dt`` (``substeps`` RK4 steps)
+    over ``horizon`` with these weights and terminal ``P``, ``K``: built once per model and
+    settings (CasADi takes a fraction of a second per NLP; a study builds hundreds of
+    controllers)."""
+    key = (float(dt), int(substeps), int(horizon), q.tobytes(), r.tobytes(),
+           terminal.p.tobytes(), terminal.k.tobytes())
+    built = _TRANSCRIPTIONS.setdefault(model, {})
+    if key not in built:
+        built[key] = Transcription(sampled_map(model, dt, substeps), model.n, model.m,
+                                   horizon, q, r, terminal.p, terminal.k)
+    return built[key]
+
+
 # ------------------------------------------------------------------------ controller
 class RobustMPC(Controller):
     """Robust NMPC by constraint tightening: Algorithm 1 (``steps = 1``), Algorithm 2
@@ -453,7 +588,8 @@ class RobustMPC(Controller):
     reset under the inputs applied since. The FHOCP from the nominal state (multiple
     shooting, IPOPT) minimises ``sum_{k<N} l(x_k, u_k) + V_f(x_N)`` with ``x_{k+1} =
     F(x_k, u_k)``, ``u_k in U``, the control horizon ``N_c = N - j``: ``x_k in X_{j+k}``
-    for ``1 <= k < N_c``, ``x_{N_c} in X_f``, ``u_k = kappa_f(x_k)`` for ``k >= N_c``.
+    for ``1 <= k < N_c``, ``V_f(x_{N_c}) <= terminal_level`` (the reset's terminal time),
+    ``u_k = kappa_f(x_k)`` for ``k >= N_c``.
 
     Parameters
     ----------
@@ -473,6 +609,9 @@ class RobustMPC(Controller):
         ``r_0 .. r_{N-1}`` (:func:`tightening_radii`; zeros: no tightening).
     steps : int
         ``M``, samples between resets of the nominal state (``1 <= M <= N``).
+    terminal_level : float, optional
+        The terminal constraint ``V_f(x_{N_c}) <= terminal_level`` (default ``alpha_v``;
+        Algorithm 2 uses ``alpha_M``, :func:`terminal_level`).
     u_bound : float, optional
         Also ``|u| <= u_bound``.
     substeps : int
@@ -481,17 +620,27 @@ class RobustMPC(Controller):
         The plant's output names (the model's states are read from them by name).
     label : str
         Name in trajectories (``robust-mpc``, ``nominal-mpc``, ...).
+
+    Attributes
+    ----------
+    infeasible : int
+        FHOCPs since :meth:`reset` that IPOPT did not solve (each replaced by the fallback:
+        the previous plan shifted, ``kappa_f`` appended).
+    transcription : Transcription
+        The NLP (shared by every controller of the same model and settings).
+    last_problem : dict
+        The last FHOCP: ``x0``, ``since_reset``, the warm start ``z0`` and IPOPT's bounds
+        (``lbx``, ``ubx``, ``lbg``, ``ubg``), for solving it with another method.
     """
 
     name = "robust-mpc"
 
     def __init__(self, model: ControlAffineModel, dt: float, horizon: int, q: Any, r: Any,
                  x_box: Box, u_box: Box, terminal: TerminalSet, radii: Any, steps: int = 1,
-                 u_bound: float | None = None, substeps: int = 4,
+                 terminal_level: float | None = None, u_bound: float | None = None,
+                 substeps: int = 4,
                  outputs: Sequence[str] | None = None, label: str | None = None) -> None:
         super().__init__()
-        import casadi as ca
-
         n, m, big_n = model.n, model.m, int(horizon)
         if big_n < 1 or not 1 <= steps <= big_n:
             raise ControllerError(f"need horizon >= 1 and 1 <= steps <= horizon, got "
@@ -503,50 +652,85 @@ class RobustMPC(Controller):
         self.q, self.r = as_matrix(q, (n, n), "Q"), as_matrix(r, (m, m), "R")
         self.x_box, self.u_box, self.terminal, self.radii = x_box, u_box, terminal, radii
         self.u_bound = u_bound
+        self.terminal_level = terminal.alpha_v if terminal_level is None else float(
+            terminal_level)
+        if not 0 < self.terminal_level <= terminal.alpha:
+            raise ControllerError(f"terminal_level must be in (0, alpha = {terminal.alpha:g}]")
         self.name = label or self.name
         self.F = sampled_map(model, dt, substeps)
         self._select = None if outputs is None else model.output_index(outputs)
         self._n, self._m = n, m
-        xs, us, x0 = ca.SX.sym("X", n, big_n + 1), ca.SX.sym("U", m, big_n), ca.SX.sym("x0", n)
-        qd, rd, pd, kd = (ca.DM(v) for v in (self.q, self.r, terminal.p, terminal.k))
-        cost = sum(ca.bilin(qd, xs[:, k], xs[:, k]) + ca.bilin(rd, us[:, k], us[:, k])
-                   for k in range(big_n)) + ca.bilin(pd, xs[:, big_n], xs[:, big_n])
-        groups = [[xs[:, 0] - x0],
-                  [xs[:, k + 1] - self.F(xs[:, k], us[:, k]) for k in range(big_n)],
-                  [us[:, k] + ca.mtimes(kd, xs[:, k]) for k in range(big_n)],
-                  [ca.bilin(pd, xs[:, k], xs[:, k]) for k in range(1, big_n + 1)]]
-        if u_bound is not None:
-            groups.append([ca.dot(us[:, k], us[:, k]) for k in range(big_n)])
-        nlp = {"x": ca.vertcat(ca.vec(xs), ca.vec(us)), "p": x0, "f": cost,
-               "g": ca.vertcat(*[ca.vertcat(*group) for group in groups])}
-        self._solver = ca.nlpsol("robust_mpc", "ipopt", nlp, IPOPT_OPTIONS)
+        self.transcription = transcription(model, self.dt, substeps, big_n, self.q, self.r,
+                                           terminal)
         self._sizes = (n * (big_n + 1), m * big_n)
         self.reset()
 
     # ------------------------------------------------------------------ bounds
-    def bounds(self, j: int) -> dict[str, np.ndarray]:
-        """IPOPT's bounds ``j`` samples after a reset (control horizon ``N - j``)."""
+    def _limits(self, j: int) -> dict[str, np.ndarray]:
+        """Lower and upper bounds of the states ``(N+1, n)``, inputs ``(N, m)``, tail
+        equalities ``(N, m)``, ``V_f`` rows ``(N,)`` and ``|u|^2`` rows ``(N,)``, ``j``
+        samples after a reset (control horizon ``N - j``)."""
         n, m, big_n = self._n, self._m, self.horizon
         nc = big_n - j
-        lbx = np.full((big_n + 1, n), -np.inf)
-        ubx = np.full((big_n + 1, n), np.inf)
+        x_lo, x_hi = np.full((big_n + 1, n), -np.inf), np.full((big_n + 1, n), np.inf)
         for k in range(1, nc):
             box = self.x_box.shrink(self.radii[j + k])
-            lbx[k], ubx[k] = box.lower, box.upper
-        lbu = np.tile(self.u_box.lower, (big_n, 1))
-        ubu = np.tile(self.u_box.upper, (big_n, 1))
-        tail = np.arange(big_n) >= nc
-        free = np.where(tail, 0.0, np.inf)[:, None] * np.ones(m)
-        term_ub = np.where(np.arange(1, big_n + 1) == nc, self.terminal.alpha_v, np.inf)
-        lbg = [np.zeros(n * (big_n + 1)), -free.ravel(), np.full(big_n, -np.inf)]
-        ubg = [np.zeros(n * (big_n + 1)), free.ravel(), term_ub]
-        if self.u_bound is not None:
-            lbg.append(np.full(big_n, -np.inf))
-            ubg.append(np.full(big_n, self.u_bound**2))
+            x_lo[k], x_hi[k] = box.lower, box.upper
+        tail = np.where(np.arange(big_n) >= nc, 0.0, np.inf)[:, None] * np.ones(m)
+        ball = np.inf if self.u_bound is None else self.u_bound**2
+        return {"x_lo": x_lo, "x_hi": x_hi,
+                "u_lo": np.tile(self.u_box.lower, (big_n, 1)),
+                "u_hi": np.tile(self.u_box.upper, (big_n, 1)),
+                "tail_lo": -tail, "tail_hi": tail,
+                "terminal_hi": np.where(np.arange(1, big_n + 1) == nc, self.terminal_level,
+                                        np.inf),
+                "ball_hi": np.full(big_n, ball)}
+
+    def bounds(self, j: int) -> dict[str, np.ndarray]:
+        """IPOPT's bounds ``j`` samples after a reset (control horizon ``N - j``)."""
+        lim, big_n, n = self._limits(j), self.horizon, self._n
+        free = np.full(big_n, -np.inf)
         # casadi vec() is column-major: X (n, N+1) -> stage after stage
-        return {"lbx": np.concatenate([lbx.ravel(), lbu.ravel()]),
-                "ubx": np.concatenate([ubx.ravel(), ubu.ravel()]),
-                "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg)}
+        return {"lbx": np.concatenate([lim["x_lo"].ravel(), lim["u_lo"].ravel()]),
+                "ubx": np.concatenate([lim["x_hi"].ravel(), lim["u_hi"].ravel()]),
+                "lbg": np.concatenate([np.zeros(n * (big_n + 1)), lim["tail_lo"].ravel(),
+                                       free, free]),
+                "ubg": np.concatenate([np.zeros(n * (big_n + 1)), lim["tail_hi"].ravel(),
+                                       lim["terminal_hi"], lim["ball_hi"]])}
+
+    # ------------------------------------------------------------- feasibility
+    def violation(self, x0: Any, j: int = 0) -> float:
+        """The least total violation of the FHOCP's state and terminal constraints from
+        ``x0`` (``j`` samples after a reset): 0 where the FHOCP is feasible.
+
+        A phase-1 NLP (IPOPT): the same dynamics, inputs, tail and input ball held exactly,
+        the state boxes and the terminal level relaxed by slacks ``s >= 0``, ``sum s``
+        minimised. About ten times faster than finding an FHOCP infeasible (IPOPT then
+        runs to its iteration limit or detects local infeasibility); the domains of
+        attraction are computed with it (a local solver: 0 found is a certificate, a
+        positive value the best found).
+        """
+        x0 = np.asarray(x0, float).reshape(-1)
+        if x0.shape != (self._n,) or not np.all(np.isfinite(x0)):
+            raise ControllerError(f"x0 must be {self._n} finite values, got {x0}")
+        big_n, n = self.horizon, self._n
+        lim = self._limits(j)
+        nx, nu = self._sizes
+        inf, zeros = np.full(nx, np.inf), np.zeros(n * (big_n + 1))
+        z0 = self._warm_start(x0, shifted=False)  # kappa_f from x0, clipped to U
+        states = z0[:nx].reshape(big_n + 1, n)
+        slack = np.maximum(0.0, np.maximum(lim["x_lo"] - states, states - lim["x_hi"]))
+        excess = np.maximum(0.0, self.terminal.value(states[1:]) - lim["terminal_hi"])
+        sol = self.transcription.phase1()(  # started where the slacks make the rollout feasible
+            x0=np.concatenate([z0, slack.ravel(), np.where(np.isfinite(excess), excess, 0)]),
+            p=x0,
+            lbx=np.concatenate([-inf, lim["u_lo"].ravel(), np.zeros(nx + big_n)]),
+            ubx=np.concatenate([inf, lim["u_hi"].ravel(), inf, np.full(big_n, np.inf)]),
+            lbg=np.concatenate([zeros, lim["tail_lo"].ravel(), np.full(2 * big_n, -np.inf),
+                                -inf, lim["x_lo"].ravel()]),
+            ubg=np.concatenate([zeros, lim["tail_hi"].ravel(), lim["terminal_hi"],
+                                lim["ball_hi"], lim["x_hi"].ravel(), inf]))
+        return max(0.0, float(sol["f"]))
 
     # ------------------------------------------------------------------ loop
     def reset(self) -> None:
@@ -557,6 +741,7 @@ class RobustMPC(Controller):
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
         self._duals: tuple[np.ndarray, np.ndarray] | None = None
         self.infeasible = 0
+        self.last_problem: dict[str, Any] = {}
 
     def nominal_state(self, x: np.ndarray) -> tuple[np.ndarray, int]:
         """The FHOCP's initial state and ``j`` (samples since the last reset)."""
@@ -565,11 +750,11 @@ class RobustMPC(Controller):
             return x, 0
         return np.asarray(self.F(self._nominal[None], self._last_u[None]))[0], j
 
-    def _warm_start(self, x0: np.ndarray) -> np.ndarray:
-        """The previous plan shifted by one sample, ``kappa_f`` appended (or ``kappa_f``
-        from ``x0`` for the first solve)."""
+    def _warm_start(self, x0: np.ndarray, shifted: bool = True) -> np.ndarray:
+        """The previous plan shifted by one sample, ``kappa_f`` appended (or, for the first
+        solve or ``shifted=False``, ``kappa_f`` from ``x0`` clipped to ``U``)."""
         k, big_n = self.terminal.k, self.horizon
-        if self._plan is None:
+        if self._plan is None or not shifted:
             xs, us = [x0], []
             for _ in range(big_n):
                 us.append(np.clip(-k @ xs[-1], self.u_box.lower, self.u_box.upper))
@@ -586,12 +771,17 @@ class RobustMPC(Controller):
 
     def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
         x = y if self._select is None else y[self._select]
+        if x.shape != (self._n,) or not np.all(np.isfinite(x)):
+            raise ControllerError(f"{self.name}: the measured state must be {self._n} finite "
+                                  f"values, got {x}")
         x0, j = self.nominal_state(x)
         z0 = self._warm_start(x0)
+        self.last_problem = {"x0": x0, "since_reset": j, "z0": z0, **self.bounds(j)}
         options = {"lam_x0": self._duals[0], "lam_g0": self._duals[1]} if self._duals else {}
         start = time.perf_counter()
-        sol = self._solver(x0=z0, p=x0, **self.bounds(j), **options)
-        stats = self._solver.stats()
+        solver = self.transcription.solver
+        sol = solver(x0=z0, p=x0, **self.bounds(j), **options)
+        stats = solver.stats()
         nxs, nus = self._sizes
         z = np.asarray(sol["x"]).ravel()
         success = bool(stats["success"])
@@ -616,4 +806,4 @@ class RobustMPC(Controller):
     def describe(self) -> dict[str, Any]:
         return {"controller": self.name, "horizon": self.horizon, "steps": self.steps,
                 "dt": self.dt, "radii": self.radii.tolist(),
-                "alpha": self.terminal.alpha, "alpha_v": self.terminal.alpha_v}
+                "alpha": self.terminal.alpha, "terminal_level": self.terminal_level}

@@ -44,8 +44,8 @@ def setup():
     model = double_integrator()
     F = sampled_map(model, DT)
     lip = lipschitz_constant(F, X_BOX, U_BOX, samples=500)
-    gamma, term = admissible_gamma(F, Q, R, X_BOX, U_BOX, lip.value, N, samples=500)
-    return model, F, lip, gamma, term
+    design = admissible_gamma(F, Q, R, X_BOX, U_BOX, lip.value, N, samples=500)
+    return model, F, lip, design.gamma, design.terminal
 
 
 def controller(model, term, gamma, lip, steps=1):
@@ -147,7 +147,8 @@ def test_nominal_violates_a_constraint_where_algorithm1_does_not():
     x_box, q = Box.symmetric([1.0, 0.3]), np.diag([10.0, 0.1])
     F = sampled_map(model, DT)
     lip = lipschitz_constant(F, x_box, U_BOX, samples=500).value
-    gamma, term = admissible_gamma(F, q, R, x_box, U_BOX, lip, horizon, samples=500)
+    design = admissible_gamma(F, q, R, x_box, U_BOX, lip, horizon, samples=500)
+    gamma, term = design.gamma, design.terminal
     plant = ModelPlant(model, DT, u_min=-1, u_max=1, additive_disturbance=True, name="di")
     excess = {}
     for label, radius_gamma in (("nominal", 0.0), ("robust", gamma)):
