@@ -28,7 +28,7 @@ def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
         elif suite == "robust_mpc":
             part = robust_mpc.run(quick)
         elif suite == "nngpc":
-            table, loop_ms, _ = nngpc.run(quick)
+            table, loop_ms = nngpc.run(quick)
             part = nngpc.rows(table, loop_ms)
         else:
             raise ValueError(f"unknown benchmark suite {suite!r}")

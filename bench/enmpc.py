@@ -13,16 +13,15 @@ under the controller's own GPMN law, :meth:`ENMPC.law`); 30 instants (3 s) per f
 
 At each instant every optimiser minimises the same criterion, ``ENMPC.horizon_cost``, from the
 same warm start within ``|theta_i| <= bound``: the GA 50 x 50 (its rows are the driving loop's
-own optimisations), the controller's default CMA-ES (pendulum: 4.8 ms budget; omni:
-``sigma0 = 0.5`` under 60 ms) and, when ``import casadi`` works (the dev extra has it),
-CasADi/IPOPT (exact Hessian) on the same finite-horizon problem written symbolically by
-:func:`symbolic_criterion`: the same ``theta`` parameterisation, Euler rollout, CLF
-constraint ``K_V(x) = {a.u <= b}`` and GPMN projection in closed form (pendulum: the
+own optimisations), the controller's default CMA-ES (pendulum: 4.8 ms budget; omni: ``sigma0 =
+0.5`` under 60 ms) and CasADi/IPOPT (exact Hessian) on the same finite-horizon problem written
+symbolically by :func:`symbolic_criterion`: the same ``theta`` parameterisation, Euler rollout,
+CLF constraint ``K_V(x) = {a.u <= b}`` and GPMN projection in closed form (pendulum: the
 halfspace, ``u = xi - max(a.xi - b, 0) a/|a|^2`` with ``fmax``; omni: the halfspace-ball
 projection of :func:`controllers.clf.project_rows` with ``if_else``), so IPOPT faces the kinks
 and branches as they are. The NLP is built once per family and re-solved with the parameters
-``(x, theta_last)``; only the solve is timed. Every optimiser's final ``theta`` is scored by the
-same numpy ``horizon_cost``.
+``(x, theta_last)``; only the solve is timed. Every optimiser's final ``theta`` is scored by
+the same numpy ``horizon_cost``.
 
 Rows per family and optimiser: median and p99 ms per optimisation (peer: the 5 ms target for
 the pendulum, the omni controller's 60 ms budget for the omni robot) and the relative criterion
@@ -267,19 +266,8 @@ def symbolic_criterion(controller: ENMPC) -> Any:
     return ca.Function("enmpc_criterion", [theta, x0, last], [cost])
 
 
-def casadi_available() -> bool:
-    """Whether ``import casadi`` works (its rows are skipped otherwise)."""
-    try:
-        import casadi  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def ipopt_solver(family: Family) -> Any | None:
-    """IPOPT on :func:`symbolic_criterion` (parameters ``[x0, theta_last]``), or None."""
-    if not casadi_available():
-        return None
+def ipopt_solver(family: Family) -> Any:
+    """IPOPT on :func:`symbolic_criterion` (parameters ``[x0, theta_last]``)."""
     import casadi as ca
 
     c = family.controller
@@ -336,10 +324,8 @@ def family_rows(family: Family) -> list[dict[str, Any]]:
 
 
 def ipopt_rows(family: Family, ga_cost: np.ndarray) -> list[dict[str, Any]]:
-    """IPOPT on ``family``: timing, gaps, failures, stalls, iterations (none without casadi)."""
+    """IPOPT on ``family``: timing, gaps, failures, stalls, iterations."""
     solver = ipopt_solver(family)
-    if solver is None:
-        return []
     base, n = f"enmpc/{family.name}/casadi_ipopt", len(family.instants)
     r = ipopt_run(family, solver)
     return [
@@ -395,8 +381,6 @@ def main(argv: list[str] | None = None) -> None:
     parser = bench_parser(__doc__, f"{QUICK_INSTANTS} instants, {QUICK_T_FINAL:g} s closed loops")
     args = parser.parse_args(argv)
     emit(run(args.quick), args.json)
-    if not (args.json or casadi_available()):
-        print("CasADi/IPOPT skipped: `import casadi` failed")
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ minimises the same problems from the same warm start:
 - ``LM (npccon2)``: Levenberg-Marquardt on the residual vector (NNCTRL ``npccon2`` style,
   lambda halved/doubled by the ratio of actual to predicted decrease);
 - bounded (``u`` in [-5, 5]): ours (active set), ``L-BFGS-B`` and CasADi/IPOPT (exact
-  Hessian) when ``import casadi`` works.
+  Hessian).
 
 Per solver: median and p99 solve time (ms), mean iterations and criterion evaluations, the
 largest and p99 relative cost gap to the best peer (not ours) on each problem,
@@ -142,12 +142,10 @@ def levenberg_marquardt(crit: GPCCriterion, x0: np.ndarray, max_iterations: int 
     return x, iterations, evaluations
 
 
-def _casadi_solver(model: NNARXModel, crit: GPCCriterion) -> Callable[..., Any] | None:
-    """IPOPT on the same criterion built symbolically, or None without casadi."""
-    try:
-        import casadi as ca
-    except ImportError:
-        return None
+def _casadi_solver(model: NNARXModel, crit: GPCCriterion) -> Callable[..., Any]:
+    """IPOPT on the same criterion built symbolically."""
+    import casadi as ca
+
     n, m, d = model.lags.as_tuple()
     sc, nu, past = model.scaling, crit.Nu, crit.n_past_inputs
     u = ca.SX.sym("u", nu)
@@ -228,10 +226,8 @@ def solve_all(model: NNARXModel, problems: list[dict[str, Any]]) -> dict[str, di
             ("bounded", "L-BFGS-B"): scipy_min(
                 inside, fun=value_grad, jac=True, method="L-BFGS-B", bounds=bounds,
                 options={"ftol": 1e-15, "gtol": 1e-10}),
+            ("bounded", "CasADi/IPOPT"): run_ipopt(inside, np.r_[y_hist, u_hist, ref, u_prev]),
         }
-        if ipopt is not None:
-            params = np.r_[y_hist, u_hist, ref, u_prev]
-            runs["bounded", "CasADi/IPOPT"] = run_ipopt(inside, params)
         for key, fn in runs.items():
             ms, x, iterations, evaluations = _timed(fn)
             entry = results.setdefault("/".join(key), {"ms": [], "cost": [], "iterations": [],
@@ -246,7 +242,6 @@ def solve_all(model: NNARXModel, problems: list[dict[str, Any]]) -> dict[str, di
         for k in names:
             gap = (np.asarray(results[k]["cost"]) - best) / np.maximum(best, GAP_FLOOR)
             results[k]["gap"] = gap
-    results["casadi"] = {"available": ipopt is not None}
     return results
 
 
@@ -286,8 +281,7 @@ def rows(table: dict[str, dict[str, float]], loop_ms: list[float]) -> list[dict[
     return out
 
 
-def format_table(table: dict[str, dict[str, float]], loop_ms: list[float],
-                 casadi: bool) -> str:
+def format_table(table: dict[str, dict[str, float]], loop_ms: list[float]) -> str:
     width = max(len(k) for k in table)
     head = (f"{'solver':<{width}}  {'median ms':>9}  {'p99 ms':>8}  {'iter':>6}  {'evals':>6}"
             f"  {'gap max':>9}  {'gap p99':>9}")
@@ -298,13 +292,11 @@ def format_table(table: dict[str, dict[str, float]], loop_ms: list[float],
                      f"  {t['gap_p99']:>9.2e}")
     lines.append(f"closed-loop NNGPC.compute (whole sample): median {np.median(loop_ms):.3f} ms, "
                  f"p99 {np.percentile(loop_ms, 99):.3f} ms over {len(loop_ms)} samples")
-    if not casadi:
-        lines.append("CasADi/IPOPT skipped: `import casadi` failed")
     return "\n".join(lines)
 
 
 def run(quick: bool = False, model_path: str | None = None, synthetic: bool = False
-        ) -> tuple[dict[str, dict[str, float]], list[float], bool]:
+        ) -> tuple[dict[str, dict[str, float]], list[float]]:
     """Solve the sampled problems with every solver (module docstring)."""
     if synthetic:
         model = pneumatic_like_model()
@@ -312,8 +304,7 @@ def run(quick: bool = False, model_path: str | None = None, synthetic: bool = Fa
         model = NNARXModel.load(model_path) if model_path else identified_model()
     problems = sample_problems(model, 120 if quick else 400)
     results = solve_all(model, problems)
-    casadi = bool(results.pop("casadi")["available"])
-    return summarise(results), [p["solve_ms"] for p in problems], casadi
+    return summarise(results), [p["solve_ms"] for p in problems]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -323,9 +314,9 @@ def main(argv: list[str] | None = None) -> None:
     source.add_argument("--synthetic", action="store_true",
                         help="the synthetic pneumatic-like model instead of an identified one")
     args = parser.parse_args(argv)
-    table, loop_ms, casadi = run(args.quick, args.model, args.synthetic)
+    table, loop_ms = run(args.quick, args.model, args.synthetic)
     print(json.dumps(rows(table, loop_ms), indent=2) if args.json
-          else format_table(table, loop_ms, casadi))
+          else format_table(table, loop_ms))
 
 
 if __name__ == "__main__":

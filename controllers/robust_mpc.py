@@ -334,7 +334,7 @@ def terminal_set(F: SampledMap, q: Any, r: Any, x_box: Box, u_box: Box,
     remark5 = alpha / (1.0 + np.linalg.eigvalsh(q).min() / eig_p.max())
     alpha_v = min(alpha, (1.0 + 1e-6) * largest_value_after(F, p, k, alpha, 1, samples, rng))
     lipschitz_v = float(2.0 * math.sqrt(alpha * eig_p.max()))
-    checks = _terminal_checks(F, p, k, q, r, alpha, max(alpha_v, remark5), x_box, u_box,
+    checks = _terminal_checks(F, p, k, q, r, alpha, (alpha_v, remark5), x_box, u_box,
                               u_bound, samples, rng)
     return TerminalSet(p, k, float(alpha), float(alpha_v), float(remark5), lipschitz_v,
                        limits, checks)
@@ -383,11 +383,13 @@ def maximise_in_ellipsoid(fun: Callable[[np.ndarray], np.ndarray], p: np.ndarray
 
 
 def _terminal_checks(F: SampledMap, p: np.ndarray, k: np.ndarray, q: np.ndarray,
-                     r: np.ndarray, alpha: float, alpha_v: float, x_box: Box, u_box: Box,
+                     r: np.ndarray, alpha: float, alpha_v: tuple[float, float], x_box: Box,
+                     u_box: Box,
                      u_bound: float | None, samples: int, rng: np.random.Generator
                      ) -> dict[str, float]:
     """Largest violation of each terminal condition on fresh samples of ``Phi`` and its
-    shell, the decrease also maximised locally (:func:`maximise_in_ellipsoid`)."""
+    shell, the decrease also maximised locally (:func:`maximise_in_ellipsoid`);
+    ``alpha_v`` is the level used and Remark 5's (both checked)."""
     pts = np.vstack([_ellipsoid_points(p, alpha, samples, rng),
                      _ellipsoid_points(p, alpha, samples, rng, shell=True)])
     u = -pts @ k.T
@@ -400,7 +402,8 @@ def _terminal_checks(F: SampledMap, p: np.ndarray, k: np.ndarray, q: np.ndarray,
         "phi_in_box": float(np.max(np.maximum(x_box.lower - pts, pts - x_box.upper))),
         "input_in_u": float(np.max(np.maximum(u_box.lower - u, u - u_box.upper))),
         "invariant": float(v_next.max() - alpha),
-        "phi_maps_into_xf": float(v_next.max() - alpha_v),
+        "phi_maps_into_xf": float(v_next.max() - alpha_v[0]),
+        "phi_maps_into_remark5_xf": float(v_next.max() - alpha_v[1]),
     }
     if u_bound is not None:
         checks["input_in_ball"] = float(np.linalg.norm(u, axis=1).max() - u_bound)

@@ -22,7 +22,8 @@ robust_mpc`); docs/robust-mpc.md derives the method and discusses the numbers. P
 7. ``physics``: the MuJoCo plant with parameter mismatch and random pushes; ``gamma``
    measured as the nominal model's one-step prediction error, then the nominal NMPC,
    Algorithm 1 at ``gamma_max`` and Algorithm 1 tightened as far as the problem allows
-   towards the measured ``gamma`` (``physics_<plant>.png``, ``robust_mpc_cartpole.mp4``).
+   towards the measured ``gamma`` (``physics_<plant>.png``: each method's worst run;
+   ``robust_mpc_cartpole.mp4``: Algorithm 1's).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from plantlab.controllers.base import ControllerError
+from plantlab.controllers.robust_mpc import Box
 from plantlab.experiments.framework import Context, Experiment, Result
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.metrics import percentiles, stat_percentiles
@@ -92,11 +94,16 @@ def _run(des: study.Design, plant: Any, ctrl: Any, x0: np.ndarray, kind: str, ga
     return rollout(plant, ctrl, None, duration, x0, disturbance=dist)
 
 
+def _excess(box: Box, traj: Trajectory) -> float:
+    """The largest excursion beyond the box over a run (negative: the smallest margin)."""
+    states = np.vstack([traj.state, traj.final_state])
+    return float(np.max(np.maximum(box.lower - states, states - box.upper)))
+
+
 def _loop_summary(des: study.Design, trajs: list[Trajectory], infeasible: list[int]
                   ) -> dict[str, Any]:
     box = des.problem.x_box
-    excess = [float(np.max(np.maximum(box.lower - s, s - box.upper)))
-              for s in (np.vstack([t.state, t.final_state]) for t in trajs)]
+    excess = [_excess(box, t) for t in trajs]
     return {"runs": len(trajs), "infeasible_events": int(sum(infeasible)),
             "runs_with_infeasible": int(sum(i > 0 for i in infeasible)),
             "violating_samples": int(sum(study.violation_count(box, t) for t in trajs)),
@@ -299,7 +306,7 @@ def physics(des: study.Design, x0s: np.ndarray, runs: int, duration: float, seed
                                                           seed + 100 + r)))
             infeasible.append(ctrl.infeasible)
         results[label] = _loop_summary(des, trajs, infeasible)
-        shown[label] = trajs[0]
+        shown[label] = max(trajs, key=lambda t: _excess(des.problem.x_box, t))
     return {
         "plant": plant.describe(),
         "gamma_measured": measured,
@@ -441,7 +448,7 @@ def run(ctx: Context) -> Result:
                                            show)
         _plot_physics(des, phys_trajs, ctx.out / f"physics_{name}.png")
         if name == "cartpole" and ctx["video"]:
-            write_video(plant, phys_trajs["algorithm1_tightened"],
+            write_video(plant, phys_trajs["algorithm1_gamma_max"],
                         ctx.out / "robust_mpc_cartpole.mp4", width=480, height=360,
                         progress=show)
         metrics[name] = {

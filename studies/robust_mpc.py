@@ -144,7 +144,7 @@ PROBLEMS = {
         horizon=20, q=(10.0, 10.0, 1.0, 1.0), r=(1e-3,), x_bound=(1.0, 0.5, 2.0, 3.0),
         u_bound=(60.0,), u_ball=None, doa_axes=(1, 3), substeps=1, physics_substeps=10,
         mismatch={"pole_mass": 2.2, "cart_damping": 0.5, "pole_damping": 0.005},
-        push=(2.0, 0.2), push_rate=0.05, duration=3.0),
+        push=(2.0, 0.2), push_rate=0.05, duration=5.0),
     "omni": Problem(
         name="omni", plant="omni", model_attribute="nominal", dt=0.1, horizon=10,
         q=(10.0, 1.0, 10.0, 1.0, 10.0, 1.0), r=(0.1, 0.1, 0.1),

@@ -3,6 +3,7 @@ models evaluated on CasADi symbols, equals ENMPC.horizon_cost."""
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -10,8 +11,6 @@ from plantlab.bench import enmpc as bench
 from plantlab.controllers.clf import project_rows
 from plantlab.studies import omni_enmpc as omni_study
 from plantlab.studies import pendulum_enmpc as pendulum_study
-
-ca = pytest.importorskip("casadi")
 
 
 def _cases():
