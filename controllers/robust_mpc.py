@@ -240,6 +240,10 @@ class TerminalSet:
     limits: dict[str, float]
     checks: dict[str, float]
 
+    def failed_checks(self, tol: float = 1e-9) -> dict[str, float]:
+        """The numerical checks violated by more than ``tol`` (empty: certified)."""
+        return {name: v for name, v in self.checks.items() if v > tol}
+
     def value(self, x: np.ndarray) -> np.ndarray:
         """``V_f(x)`` over the leading axes."""
         x = np.asarray(x, float)
@@ -357,28 +361,35 @@ def largest_value_after(F: SampledMap, p: np.ndarray, k: np.ndarray, alpha: floa
 
 
 def maximise_in_ellipsoid(fun: Callable[[np.ndarray], np.ndarray], p: np.ndarray,
-                          alpha: float, pts: np.ndarray, starts: int = 3) -> float:
+                          alpha: float, pts: np.ndarray, starts: int = 5) -> float:
     """The largest ``fun`` (batched: rows to values) over samples ``pts`` of
-    ``{x'Px <= alpha}``, then over SLSQP local maximisations inside it from the ``starts``
-    best samples (gradients by central differences in one batched call; a search that
-    fails or leaves the ellipsoid is ignored)."""
+    ``{x'Px <= alpha}``, then over SLSQP local maximisations from the ``starts`` best
+    samples. The searches run in the unit ball, ``x = sqrt(alpha) R^-1 z`` with
+    ``P = R'R`` (the ellipsoid's own scaling; in ``x`` the problem is as ill-conditioned as
+    ``P``), with gradients by central differences in one batched call; an end point just
+    outside the ball is scaled onto it and evaluated there; a failed search is ignored."""
     values = fun(pts)
     best = float(np.max(values))
     n = p.shape[0]
+    to_x = math.sqrt(alpha) * np.linalg.inv(scipy.linalg.cholesky(p))  # x = to_x @ z
 
     def negative(z: np.ndarray) -> tuple[float, np.ndarray]:
-        eps = 1e-7 * max(1.0, float(np.linalg.norm(z)))
-        probe = np.vstack([z, z + eps * np.eye(n), z - eps * np.eye(n)])
+        probe = np.vstack([z, z + 1e-7 * np.eye(n), z - 1e-7 * np.eye(n)]) @ to_x.T
         with np.errstate(all="ignore"):
             out = fun(probe)
-        return -float(out[0]), -(out[1:n + 1] - out[n + 1:]) / (2 * eps)
+        return -float(out[0]), -(out[1:n + 1] - out[n + 1:]) / 2e-7
 
-    inside = {"type": "ineq", "fun": lambda x: alpha - x @ p @ x, "jac": lambda x: -2 * p @ x}
+    ball = {"type": "ineq", "fun": lambda z: 1.0 - z @ z, "jac": lambda z: -2.0 * z}
     for x in pts[np.argsort(values)[::-1][:starts]]:
-        res = scipy.optimize.minimize(negative, x, jac=True, method="SLSQP",
-                                      constraints=[inside])
-        if res.success and np.isfinite(res.fun) and res.x @ p @ res.x <= alpha * (1 + 1e-9):
-            best = max(best, -float(res.fun))
+        res = scipy.optimize.minimize(negative, np.linalg.solve(to_x, x), jac=True,
+                                      method="SLSQP", constraints=[ball])
+        if not (res.success and np.all(np.isfinite(res.x))):
+            continue
+        z = res.x / max(1.0, float(np.linalg.norm(res.x)))
+        with np.errstate(all="ignore"):
+            value = float(fun((to_x @ z)[None])[0])
+        if np.isfinite(value):
+            best = max(best, value)
     return best
 
 

@@ -217,7 +217,13 @@ def design(prob: Problem, steps: Sequence[int] = (1, *ALGORITHM2_STEPS), seed: i
            horizon: int | None = None, lipschitz_samples: int = LIPSCHITZ_SAMPLES,
            terminal_samples: int = TERMINAL_SAMPLES) -> Design:
     """``L_f`` of the sampled model over ``X x U`` and ``gamma_max`` per ``M`` in ``steps``
-    (which must include 1) at ``horizon`` (default the problem's ``N``)."""
+    (which must include 1) at ``horizon`` (default the problem's ``N``).
+
+    Raises
+    ------
+    PlantlabError
+        If a terminal condition fails its numerical check (the design is not certified).
+    """
     if 1 not in steps:
         raise PlantlabError("the design needs M = 1 (Algorithm 1) among its steps")
     n_h = horizon or prob.horizon
@@ -228,6 +234,11 @@ def design(prob: Problem, steps: Sequence[int] = (1, *ALGORITHM2_STEPS), seed: i
                                       prob.u_box, lip.value, n_h, prob.u_ball, steps=m,
                                       samples=terminal_samples, seed=seed)
                   for m in sorted(steps)}
+    for m, adm in algorithms.items():
+        failed = adm.terminal.failed_checks()
+        if failed:
+            raise PlantlabError(f"{prob.name}, M = {m}: terminal conditions violated on fresh "
+                                f"samples of Phi: {failed}")
     return Design(prob, n_h, model, F, lip, algorithms)
 
 

@@ -140,6 +140,27 @@ def test_study_problems_and_their_plants():
     assert study.physics_plant(prob).params.body_mass == prob.mismatch["body_mass"]
 
 
+def test_cartpole_design_is_certified_on_fresh_samples():
+    """On the nonlinear cart-pole every terminal check passes, and 40000 fresh samples of
+    Phi (inside and on its shell) confirm alpha_v, invariance and the decrease."""
+    des = study.design(study.problem("cartpole"), steps=(1,))
+    term = des.algorithms[1].terminal
+    assert not term.failed_checks()
+    rng = np.random.default_rng(11)
+    z = rng.standard_normal((40000, 4))
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    z[:20000] *= rng.uniform(size=(20000, 1)) ** 0.25
+    x = np.sqrt(term.alpha) * z @ np.linalg.inv(np.linalg.cholesky(term.p))  # x'Px <= alpha
+    assert term.value(x).max() <= term.alpha * (1 + 1e-12)
+    u = -x @ term.k.T
+    nxt = des.F(x, u)
+    assert term.value(nxt).max() <= term.alpha_v < term.alpha
+    lq = np.einsum("bi,ij,bj->b", x, np.diag(des.problem.q), x) + 1e-3 * u[:, 0] ** 2
+    assert np.max(term.value(nxt) - term.value(x) + lq) <= 0
+    assert np.abs(u).max() <= 60.0 and np.all(des.problem.x_box.contains(x))
+    assert 0 < des.gamma_max < 1e-4
+
+
 @pytest.mark.parametrize("kind", study.DISTURBANCES)
 def test_disturbances_stay_in_the_ball(kind):
     plant = ModelPlant(double_integrator(), DT, additive_disturbance=True, name="di")
