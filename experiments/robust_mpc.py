@@ -35,7 +35,7 @@ import numpy as np
 
 from plantlab.controllers.base import ControllerError
 from plantlab.controllers.robust_mpc import Box
-from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.experiments.framework import Context, Experiment, ExperimentError, Result
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.metrics import percentiles, stat_percentiles
 from plantlab.plants.progress import progress as progress_bar
@@ -425,8 +425,32 @@ def _plot_physics(des: study.Design, trajs: dict[str, Trajectory], path: Path) -
 
 
 # --------------------------------------------------------------------------------- run
+def _check_settings(ctx: Context) -> None:
+    """Bad settings are reported before anything runs."""
+    for name in ctx["plants"]:
+        study.problem(name)
+    unknown = set(ctx["disturbances"]) - set(study.DISTURBANCES)
+    if unknown or not ctx["disturbances"]:
+        raise ExperimentError(f"robust-mpc: disturbances must be among {study.DISTURBANCES}, "
+                              f"got {ctx['disturbances']}")
+    counts = {"grid": 3, "initial_states": 1, "physics_runs": 1}
+    for key, least in counts.items():
+        if ctx[key] < least:
+            raise ExperimentError(f"robust-mpc: {key} must be at least {least}, got {ctx[key]}")
+    if not ctx["duration_scale"] > 0:
+        raise ExperimentError("robust-mpc: duration_scale must be > 0")
+    if not (ctx["gamma_fractions"] and all(0 < f <= 1 for f in ctx["gamma_fractions"])):
+        raise ExperimentError("robust-mpc: gamma_fractions must be in (0, 1] (levels up to "
+                              "gamma_max; use beyond for larger ones)")
+    if any(f <= 1 for f in ctx["beyond"]) or any(f <= 0 for f in ctx["iss_factors"]):
+        raise ExperimentError("robust-mpc: beyond factors must exceed 1, iss_factors be > 0")
+    if any(h < 1 for h in ctx["horizons"]):
+        raise ExperimentError("robust-mpc: horizons must be >= 1")
+
+
 def run(ctx: Context) -> Result:
     """Every part per plant (module docstring); ``quick`` shrinks grids and runs."""
+    _check_settings(ctx)
     seed, show = ctx.seed, ctx.progress
     metrics: dict[str, Any] = {}
     iss_results, gamma_max, timing = {}, {}, {}

@@ -191,6 +191,14 @@ def test_bench_slsqp_and_ipopt_agree_on_the_same_problems():
     assert slsqp["violation"].max() < 1e-6 and ipopt["violation"].max() < 1e-6
 
 
+@pytest.mark.parametrize("setting", ["grid=2", "gamma_fractions=2", "beyond=0.5",
+                                     "plants=segway", "disturbances=gust"])
+def test_robust_mpc_experiment_rejects_bad_settings(tmp_path, setting):
+    out = tmp_path / "out"
+    assert main(["run", "robust-mpc", "--quick", "--out", str(out), "--set", setting]) == 2
+    assert not out.exists()
+
+
 def test_robust_mpc_experiment_quick(tmp_path):
     out = tmp_path / "out"
     assert main(["run", "robust-mpc", "--quick", "--out", str(out), "--set", "plants=omni",
