@@ -4,7 +4,7 @@ Subpackages (layers, lowest first; the contract is in ``pyproject.toml``):
 ``plantlab.mjcf`` (model files), ``plantlab.plants`` (plants, rollouts, trajectories,
 video), ``plantlab.identification`` and ``plantlab.controllers``, ``plantlab.studies``
 (what belongs to one study), ``plantlab.experiments``, ``plantlab.bench`` and
-``plantlab.cli`` on top.
+``plantlab.envs`` (Gymnasium and dm_control environments), ``plantlab.cli`` on top.
 """
 
 from __future__ import annotations
@@ -14,7 +14,10 @@ import os
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"  # off-screen rendering without a display
 
+from plantlab.envs.registration import register_environments  # noqa: E402
 from plantlab.errors import PlantlabError  # noqa: E402
+
+register_environments()  # gymnasium.make("plantlab/CartPole-v0") after `import plantlab`
 
 __all__ = ["PlantlabError", "make", "plant_names"]
 

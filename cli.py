@@ -17,17 +17,17 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from plantlab import plants
-from plantlab.controllers import controller_names, make_controller
+from plantlab import plants, scenarios
+from plantlab.controllers import controller_names
 from plantlab.errors import PlantlabError
 from plantlab.experiments.framework import run_experiment
 from plantlab.experiments.registry import experiment, experiment_names
-from plantlab.plants.metrics import tracking_summary
+from plantlab.plants.metrics import constraint_violation_steps, tracking_summary
 from plantlab.plants.outputs import check_output_file, staged_output
 from plantlab.plants.plotting import plot_response
-from plantlab.plants.trajectory import Trajectory, write_json
+from plantlab.plants.trajectory import Trajectory, atomic_write, write_json
 from plantlab.plants.video import write_video
-from plantlab.studies import pneumatic_servo, scenario
+from plantlab.studies import pneumatic_servo
 
 SUITES = ("plants", "identification", "nngpc", "adp", "enmpc", "robust_mpc")
 
@@ -83,27 +83,56 @@ def cmd_list(args: argparse.Namespace) -> None:
         print(f"{key}: {', '.join(names)}")
 
 
-def cmd_simulate(args: argparse.Namespace) -> None:
+PLANT_OPTIONS = ("dt", "substeps", "noise_std", "mjcf_path")
+"""``--set`` keys that are plant constructor options (the others are its parameters)."""
+
+
+def simulate_config(args: argparse.Namespace) -> dict[str, Any]:
+    """The scenario a ``simulate`` command line describes (the file of ``--config``, or
+    one built from the plant, ``--controller``, ``--set``, ``--duration`` and ``--seed``)."""
+    if args.config:
+        given = [flag for flag, used in (("PLANT", args.plant), ("--set", args.set),
+                                         ("--duration", args.duration is not None),
+                                         ("--controller", args.controller != "baseline"),
+                                         ("--seed", args.seed != 0)) if used]
+        if given:
+            raise UsageError(f"with --config the file says everything; drop {', '.join(given)}")
+        return scenarios.load(args.config)
+    if not args.plant:
+        raise UsageError("name a plant (plantlab list) or give --config FILE.toml")
     plant_kw, ctrl_kw = parse_settings(args.set or [])
-    if args.video:
-        check_output_file(args.video, ".mp4")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UsageError(f"--duration must be a positive number of seconds, got {args.duration}")
+    config: dict[str, Any] = {
+        "seed": args.seed,
+        "plant": {"name": args.plant,
+                  **{k: v for k, v in plant_kw.items() if k in PLANT_OPTIONS},
+                  "params": {k: v for k, v in plant_kw.items() if k not in PLANT_OPTIONS}},
+        "controller": {"name": args.controller, "params": ctrl_kw},
+    }
+    if args.duration is not None:
+        config["duration"] = args.duration
+    return config
+
+
+def cmd_simulate(args: argparse.Namespace) -> None:
+    if args.video:
+        check_output_file(args.video, ".mp4")
+    resolved = scenarios.resolve(simulate_config(args))  # every check before any output
     with staged_output(args.out) as tmp:
-        plant = plants.make(args.plant, seed=args.seed, **plant_kw)
-        task = scenario(plant)
-        controller = make_controller(args.controller, plant, task.reference, **ctrl_kw)
-        traj = task.run(plant, controller, duration=args.duration or task.duration,
-                        metadata={"seed": args.seed, "command": sys.argv[1:]})
+        traj, plant = scenarios.run(resolved, metadata={"seed": resolved["seed"],
+                                                        "command": sys.argv[1:]})
         traj.save(tmp / "trajectory.npz")
+        atomic_write(tmp / "scenario.toml", lambda f: f.write(scenarios.dumps(resolved).encode()))
         plot_response(traj, tmp / "response.png")
         write_json(tmp / "metrics.json", {
             "plant": plant.name, "controller": traj.metadata["controller"]["controller"],
-            "duration_s": traj.metadata["duration"], "seed": args.seed,
-            **tracking_summary(traj)})
+            "duration_s": traj.metadata["duration"], "seed": resolved["seed"],
+            **tracking_summary(traj),
+            "constraint_violation_steps": constraint_violation_steps(traj)})
         if args.video:
             write_video(plant, traj, args.video, fps=args.fps, progress=True)
-    print(f"wrote {Path(args.out) / 'trajectory.npz'}"
+    print(f"wrote {Path(args.out) / 'trajectory.npz'}, scenario.toml"
           + (f" and {args.video}" if args.video else ""))
 
 
@@ -195,7 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="one JSON object")
 
     p = command("simulate", "closed-loop run of a plant with a controller", cmd_simulate)
-    p.add_argument("plant", help=plant_help)
+    p.add_argument("plant", nargs="?", help=plant_help + " (not with --config)")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="a scenario file (docs/environments.md); every simulate writes the "
+                        "resolved one as scenario.toml beside its trajectory")
     p.add_argument("--controller", default="baseline",
                    help=_names("controller", controller_names()))
     p.add_argument("--set", action="append", metavar="KEY=VALUE",

@@ -57,6 +57,10 @@ from plantlab.identification.nnarx import Lags, NNARXModel
 Preview = Callable[[float], np.ndarray]
 
 
+STUDY_RHO = 0.05
+"""The study's input-change weight ``rho``."""
+
+
 class GPCCriterion:
     """The GPC criterion of an NNARX model and its analytic gradient (module docstring).
 
@@ -77,7 +81,7 @@ class GPCCriterion:
     """
 
     def __init__(self, model: NNARXModel, N1: int = 1, N2: int = 10, Nu: int = 2,
-                 rho: float = 0.05, output_scale: float | None = None) -> None:
+                 rho: float = STUDY_RHO, output_scale: float | None = None) -> None:
         for name, value, low in (("N1", N1, 1), ("N2", N2, 1), ("Nu", Nu, 1)):
             if int(value) != value or value < low:
                 raise ControllerError(f"{name} must be an integer >= {low}, got {value!r}")

@@ -11,7 +11,6 @@ nominal model.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -28,18 +27,22 @@ from plantlab.plants.video import write_video
 from plantlab.studies import rehab_arm as study
 
 
-def simulate(plant: Plant, model_plant: Plant, force: study.InteractionForce, duration: float,
-             progress: bool = False) -> dict[str, Trajectory | str]:
-    """Every controller on ``plant`` (fresh controllers, the same force realisation)."""
+def simulate(plant: Plant, model_plant: Plant, seed: int, duration: float,
+             pulse: tuple[float, float] = (0.0, 0.0), progress: bool = False
+             ) -> dict[str, Trajectory | str]:
+    """Every controller on ``plant`` (fresh controllers, the force realisation of
+    ``seed``; the model-based laws know it without the ``pulse``)."""
     out: dict[str, Trajectory | str] = {}
-    items = study.make_controllers(model_plant, force.nominal()).items()
+    dt = study.SAMPLING["dt"]
+    force = study.interaction_force(dt, seed, pulse)
+    items = study.make_controllers(model_plant, study.interaction_force(dt, seed)).items()
     for name, controller in progress_bar(list(items), enabled=progress, desc=plant.name,
                                          unit="controller"):
         try:
             out[name] = rollout(plant, controller, study.TASK, duration, study.X0,
                                 disturbance=force,
                                 metadata={"experiment": "rehab-arm", "controller_name": name,
-                                          "seed": force.seed})
+                                          "seed": seed})
         except PlantError as exc:  # a non-finite torque or a diverged simulation
             out[name] = str(exc)
     return out
@@ -88,10 +91,9 @@ def run(ctx: Context) -> Result:
     """Paper and physics mode for every controller (and the robustness cases)."""
     duration = ctx["duration"]
     model_plant = plants.make("arm", **study.SAMPLING)
-    force = study.InteractionForce(study.SAMPLING["dt"], ctx.seed, duration)
     metrics: dict = {}
     for mode, name in (("paper", "arm-nominal"), ("physics", "arm")):
-        runs = simulate(plants.make(name, **study.SAMPLING), model_plant, force, duration,
+        runs = simulate(plants.make(name, **study.SAMPLING), model_plant, ctx.seed, duration,
                         progress=ctx.progress)
         metrics[mode] = {c: study.case_metrics(traj) for c, traj in runs.items()}
         plot_study(runs, ctx.out / f"{mode}_mode.png", f"rehab arm, {mode} mode ({name})")
@@ -105,8 +107,8 @@ def run(ctx: Context) -> Result:
         metrics["robustness"] = {}
         for case, (params, options, pulse) in study.ROBUSTNESS.items():
             plant = plants.make("arm", seed=ctx.seed, **study.SAMPLING, **params, **options)
-            case_force = dataclasses.replace(force, pulse_force=pulse)
-            runs = simulate(plant, model_plant, case_force, duration, progress=ctx.progress)
+            runs = simulate(plant, model_plant, ctx.seed, duration, pulse,
+                            progress=ctx.progress)
             metrics["robustness"][case] = {c: study.case_metrics(traj)
                                            for c, traj in runs.items()}
         write_json(ctx.out / "robustness.json", metrics["robustness"])

@@ -554,6 +554,21 @@ class Plant(SampledPlant):
         """Write the (saturated) input to the model (default: actuator ``ctrl``)."""
         self.data.ctrl[self._actuator_ids] = u
 
+    def hold_body_wrench(self, body: str, wrench: Sequence[float]) -> None:
+        """Apply the world-frame wrench ``[fx, fy, fz, tx, ty, tz]`` (N, N m) at the centre
+        of mass of ``body`` until changed (``xfrc_applied``; a reset clears it).
+
+        Raises
+        ------
+        PlantError
+            For an unknown body or a wrench that is not 6 finite values.
+        """
+        i = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, body)
+        if i < 0:
+            names = [self.model.body(j).name for j in range(1, self.model.nbody)]
+            raise PlantError(f"{self.name}: no body {body!r} (bodies: {', '.join(names)})")
+        self.data.xfrc_applied[i] = self._check_vector(wrench, 6, f"wrench on {body}")
+
     def _advance(self) -> None:
         """Advance the physics one sample (``substeps`` steps) with the held input."""
         self.data.qfrc_applied[:] = self._disturbance_qfrc(self._w)
@@ -612,6 +627,11 @@ class ModelKinematicsPlant(Plant):
     """
 
     python_dynamics = True
+
+    def hold_body_wrench(self, body: str, wrench: Sequence[float]) -> None:
+        """Refused: the ODE replaces MuJoCo's dynamics, so a body wrench would be ignored."""
+        raise PlantError(f"{self.name} integrates its model, not MuJoCo's dynamics: body "
+                         "wrenches do not act on it (use its disturbance vector)")
 
     def integrate(self, rhs: RightHandSide) -> None:
         """``substeps`` RK4 steps of ``x' = rhs(x)`` from the declared state; write it back."""

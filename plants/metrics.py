@@ -110,3 +110,67 @@ def tracking_summary(traj: Trajectory) -> dict[str, Any]:
         "saturated_samples": saturated_samples(traj),
         "solve_ms": stat_percentiles(traj, "solve_ms"),
     }
+
+
+def constraint_violation_steps(traj: Trajectory) -> dict[str, int]:
+    """Samples where each recorded constraint was violated (excess ``> 0``)."""
+    return {name: int(np.sum(excess > 0)) for name, excess in traj.constraints.items()}
+
+
+def cvar(values: Sequence[float], fraction: float = 0.1) -> float:
+    """Conditional value at risk: the mean of the worst (largest) ``ceil(fraction n)``
+    values (at least one)."""
+    values = np.sort(np.asarray(values, float))[::-1]
+    if not values.size or not 0 < fraction <= 1:
+        raise PlantError("cvar needs values and a fraction in (0, 1]")
+    return float(values[: max(1, int(np.ceil(fraction * values.size)))].mean())
+
+
+def run_set_summary(runs: Sequence[Trajectory | str],
+                    failed: Callable[[Trajectory], bool] | None = None,
+                    fraction: float = 0.1) -> dict[str, Any]:
+    """Statistics of a set of runs of one scenario (safe-control-gym's metric set).
+
+    Parameters
+    ----------
+    runs : sequence of Trajectory or str
+        The runs; a string stands for a run that raised (a diverged simulation, a
+        non-finite input) and counts as a failure.
+    failed : callable, optional
+        Whether a finished run failed (default: it violated a recorded constraint).
+    fraction : float
+        The worst fraction of the CVaR (default the worst 10 %).
+
+    Returns
+    -------
+    dict
+        ``runs``, ``failures``, ``failure_rate``; ``rmse`` (per finished run the RMS of
+        ``|y - r|`` over samples): ``mean``, ``std``, ``median``, ``worst``, ``cvar``;
+        ``constraint_violation_steps`` (total and per constraint), ``saturation_s`` (time
+        with a saturated input: mean and max per run) and ``solve_ms`` (median and 99th
+        percentile pooled over runs).
+    """
+    if not runs:
+        raise PlantError("run_set_summary needs at least one run")
+    finished = [r for r in runs if isinstance(r, Trajectory)]
+    failed = failed or (lambda t: any(v > 0 for v in constraint_violation_steps(t).values()))
+    failures = (len(runs) - len(finished)) + sum(bool(failed(t)) for t in finished)
+    rmse = [float(np.sqrt(np.mean(np.sum(tracking_error(t) ** 2, axis=1))))
+            for t in finished]
+    steps: dict[str, int] = {}
+    for t in finished:
+        for name, count in constraint_violation_steps(t).items():
+            steps[name] = steps.get(name, 0) + count
+    saturation = [saturated_samples(t) * t.dt for t in finished]
+    out: dict[str, Any] = {"runs": len(runs), "failures": failures,
+                           "failure_rate": failures / len(runs),
+                           "constraint_violation_steps": {"total": sum(steps.values()),
+                                                          **steps}}
+    if finished:
+        out["rmse"] = {"mean": float(np.mean(rmse)), "std": float(np.std(rmse)),
+                       "median": float(np.median(rmse)), "worst": float(np.max(rmse)),
+                       "cvar": cvar(rmse, fraction), "cvar_fraction": fraction}
+        out["saturation_s"] = {"mean": float(np.mean(saturation)),
+                               "max": float(np.max(saturation))}
+        out["solve_ms"] = stat_percentiles(finished, "solve_ms")
+    return out

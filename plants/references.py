@@ -1,8 +1,12 @@
-"""Reference signals ``r(t)``: constants, step series and ruckig-smoothed moves."""
+"""Reference signals ``r(t)``: constants, step series, ruckig-smoothed moves and joint
+sinusoids, each with a declarative form (``config()``, :func:`from_config`) for scenario
+files."""
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import ruckig
@@ -12,78 +16,118 @@ from plantlab.plants.errors import PlantError
 Reference = Callable[[float], np.ndarray]
 
 
-def constant(value: Sequence[float]) -> Reference:
+class Constant:
     """``r(t) = value``."""
-    v = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(v)):
-        raise PlantError("reference must be finite")
-    return lambda t: v
+
+    kind = "constant"
+
+    def __init__(self, value: Sequence[float]) -> None:
+        self.value = np.asarray(value, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(self.value)):
+            raise PlantError("reference must be finite")
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.value
+
+    def config(self) -> dict[str, Any]:
+        return {"kind": self.kind, "value": self.value.tolist()}
 
 
-def steps(times: Sequence[float], values: Sequence[Sequence[float]]) -> Reference:
+class Steps:
     """Piecewise-constant reference: ``values[i]`` from ``times[i]`` (``times[0] = 0``)."""
-    times_arr = np.asarray(times, dtype=float)
-    vals = np.atleast_2d(np.asarray(values, dtype=float))
-    if vals.shape[0] == 1 and times_arr.size > 1:
-        vals = vals.T
-    if times_arr.size != vals.shape[0] or times_arr[0] != 0 or np.any(np.diff(times_arr) <= 0):
-        raise PlantError("steps: times must start at 0, increase, and match values")
-    if not np.all(np.isfinite(vals)):
-        raise PlantError("steps: values must be finite")
 
-    def r(t: float) -> np.ndarray:
-        return vals[np.searchsorted(times_arr, t, side="right") - 1]
+    kind = "steps"
 
-    return r
+    def __init__(self, times: Sequence[float], values: Sequence[Sequence[float]]) -> None:
+        times_arr = np.asarray(times, dtype=float)
+        vals = np.atleast_2d(np.asarray(values, dtype=float))
+        if vals.shape[0] == 1 and times_arr.size > 1:
+            vals = vals.T
+        if (times_arr.ndim != 1 or times_arr.size != vals.shape[0] or times_arr[0] != 0
+                or np.any(np.diff(times_arr) <= 0)):
+            raise PlantError("steps: times must start at 0, increase, and match values")
+        if not np.all(np.isfinite(vals)):
+            raise PlantError("steps: values must be finite")
+        self.times, self.values = times_arr, vals
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.values[np.searchsorted(self.times, t, side="right") - 1]
+
+    def config(self) -> dict[str, Any]:
+        return {"kind": self.kind, "times": self.times.tolist(), "values": self.values.tolist()}
 
 
-def smooth_moves(
-    times: Sequence[float],
-    targets: Sequence[float],
-    max_velocity: float,
-    max_acceleration: float,
-    max_jerk: float,
-    with_rate: bool = False,
-) -> Reference:
+class SmoothMoves:
     """Scalar moves to ``targets[i]`` starting at ``times[i]``, jerk-limited by ruckig.
 
     Each move starts from the previous target at rest and ends at rest (time-optimal
     under the limits); ``with_rate=True`` returns ``[position, velocity]``.
     """
-    times_arr = np.asarray(times, dtype=float)
-    goals = np.asarray(targets, dtype=float)
-    if times_arr.size != goals.size or times_arr.size == 0 or np.any(np.diff(times_arr) <= 0):
-        raise PlantError("smooth_moves: times must increase and match targets")
-    if min(max_velocity, max_acceleration, max_jerk) <= 0:
-        raise PlantError("smooth_moves: limits must be > 0")
-    otg = ruckig.Ruckig(1)
-    segments = []
-    start = goals[0]
-    for goal in goals[1:]:
-        inp = ruckig.InputParameter(1)
-        inp.current_position, inp.target_position = [start], [goal]
-        inp.current_velocity = inp.current_acceleration = [0.0]
-        inp.target_velocity = inp.target_acceleration = [0.0]
-        inp.max_velocity, inp.max_acceleration = [max_velocity], [max_acceleration]
-        inp.max_jerk = [max_jerk]
-        traj = ruckig.Trajectory(1)
-        result = otg.calculate(inp, traj)
-        if result not in (ruckig.Result.Working, ruckig.Result.Finished):
-            raise PlantError(f"ruckig failed: {result}")
-        segments.append(traj)
-        start = goal
 
-    def r(t: float) -> np.ndarray:
-        i = int(np.searchsorted(times_arr, t, side="right") - 1)
+    kind = "smooth_moves"
+
+    def __init__(self, times: Sequence[float], targets: Sequence[float], max_velocity: float,
+                 max_acceleration: float, max_jerk: float, with_rate: bool = False) -> None:
+        times_arr = np.asarray(times, dtype=float)
+        goals = np.asarray(targets, dtype=float)
+        if (times_arr.size != goals.size or times_arr.size == 0
+                or np.any(np.diff(times_arr) <= 0)):
+            raise PlantError("smooth_moves: times must increase and match targets")
+        limits = (max_velocity, max_acceleration, max_jerk)
+        if not all(np.isfinite(v) and v > 0 for v in limits) or not np.all(np.isfinite(goals)):
+            raise PlantError("smooth_moves: limits must be finite and > 0, targets finite")
+        self.times, self.targets = times_arr, goals
+        self.max_velocity, self.max_acceleration, self.max_jerk = (float(v) for v in limits)
+        self.with_rate = bool(with_rate)
+        otg = ruckig.Ruckig(1)
+        self._segments = []
+        start = goals[0]
+        for goal in goals[1:]:
+            inp = ruckig.InputParameter(1)
+            inp.current_position, inp.target_position = [start], [goal]
+            inp.current_velocity = inp.current_acceleration = [0.0]
+            inp.target_velocity = inp.target_acceleration = [0.0]
+            inp.max_velocity, inp.max_acceleration = [max_velocity], [max_acceleration]
+            inp.max_jerk = [max_jerk]
+            traj = ruckig.Trajectory(1)
+            result = otg.calculate(inp, traj)
+            if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+                raise PlantError(f"ruckig failed: {result}")
+            self._segments.append(traj)
+            start = goal
+
+    def __call__(self, t: float) -> np.ndarray:
+        i = int(np.searchsorted(self.times, t, side="right") - 1)
         if i <= 0:
-            pos, vel = goals[0], 0.0
+            pos, vel = self.targets[0], 0.0
         else:
-            seg = segments[i - 1]
-            p, v, _ = seg.at_time(min(t - times_arr[i], seg.duration))
+            seg = self._segments[i - 1]
+            p, v, _ = seg.at_time(min(t - self.times[i], seg.duration))
             pos, vel = p[0], v[0]
-        return np.array([pos, vel]) if with_rate else np.array([pos])
+        return np.array([pos, vel]) if self.with_rate else np.array([pos])
 
-    return r
+    def config(self) -> dict[str, Any]:
+        return {"kind": self.kind, "times": self.times.tolist(),
+                "targets": self.targets.tolist(), "max_velocity": self.max_velocity,
+                "max_acceleration": self.max_acceleration, "max_jerk": self.max_jerk,
+                "with_rate": self.with_rate}
+
+
+def constant(value: Sequence[float]) -> Constant:
+    """``r(t) = value``."""
+    return Constant(value)
+
+
+def steps(times: Sequence[float], values: Sequence[Sequence[float]]) -> Steps:
+    """Piecewise-constant reference: ``values[i]`` from ``times[i]`` (``times[0] = 0``)."""
+    return Steps(times, values)
+
+
+def smooth_moves(times: Sequence[float], targets: Sequence[float], max_velocity: float,
+                 max_acceleration: float, max_jerk: float, with_rate: bool = False
+                 ) -> SmoothMoves:
+    """:class:`SmoothMoves` (jerk-limited moves by ruckig)."""
+    return SmoothMoves(times, targets, max_velocity, max_acceleration, max_jerk, with_rate)
 
 
 class JointTrajectory:
@@ -116,3 +160,34 @@ class JointTrajectory:
 
     def __call__(self, t: float) -> np.ndarray:
         return np.concatenate([self.position(t), self.velocity(t)])
+
+    kind = "joint_trajectory"
+
+    def config(self) -> dict[str, Any]:
+        return {"kind": self.kind, "amplitude": self.amplitude.tolist(),
+                "omega": self.omega.tolist(), "phase": self.phase.tolist(),
+                "offset": self.offset.tolist()}
+
+
+KINDS: dict[str, type] = {cls.kind: cls for cls in (Constant, Steps, SmoothMoves,
+                                                     JointTrajectory)}
+
+
+def from_config(config: Any, where: str = "reference") -> Reference:
+    """The reference a ``config()`` table describes (errors name the key path ``where``)."""
+    if not isinstance(config, dict):
+        raise PlantError(f"{where}: expected a table with a kind")
+    kind = config.get("kind")
+    if kind not in KINDS:
+        raise PlantError(f"{where}.kind: one of {', '.join(KINDS)}, got {kind!r}")
+    cls = KINDS[kind]
+    args = {k: v for k, v in config.items() if k != "kind"}
+    known = [p for p in inspect.signature(cls).parameters]
+    unknown = sorted(set(args) - set(known))
+    if unknown:
+        raise PlantError(f"{where}.{unknown[0]}: unknown key for a {kind} reference (known: "
+                         f"{', '.join(known)})")
+    try:
+        return cls(**args)
+    except (PlantError, TypeError, ValueError) as exc:
+        raise PlantError(f"{where}: {exc}") from exc

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from plantlab.plants.base import SampledPlant
 from plantlab.plants.errors import PlantError
 from plantlab.plugins import Registry
+
+if TYPE_CHECKING:
+    from plantlab.plants.base import SampledPlant
 
 PLANTS = Registry("plant", "plantlab.plants", {
     "pneumatic": "plantlab.plants.pneumatic:PneumaticServo",
@@ -32,6 +34,8 @@ def plant_class(name: str) -> type[SampledPlant]:
     PlantError
         For an unknown name, or an object that is not a plant class.
     """
+    from plantlab.plants.base import SampledPlant
+
     cls = PLANTS.resolve(name)
     if not (isinstance(cls, type) and issubclass(cls, SampledPlant)):
         raise PlantError(f"{name!r} is not a plant class (a plantlab.plants.base.SampledPlant "

@@ -14,6 +14,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from plantlab.plants.constraints import Constraint, unique_names
+from plantlab.plants.disturbances import Sample, as_channels
 from plantlab.plants.errors import PlantError, check_finite
 from plantlab.plants.progress import progress as progress_bar
 from plantlab.plants.trajectory import Trajectory, package_versions
@@ -67,15 +69,15 @@ class Scenario:
         Initial declared state (``None``: the plant's default state).
     reference : callable or array_like, optional
         ``r(t)`` with the shape of the plant's outputs, or a constant (default zeros).
-    disturbance : callable or array_like, optional
-        ``w(t)`` with the shape of the plant's disturbance vector.
+    disturbance : optional
+        What :func:`rollout` takes as its disturbance.
     duration : float
         Simulated time (s).
     """
 
     x0: Sequence[float] | None = None
     reference: Signal | Sequence[float] | None = None
-    disturbance: Signal | Sequence[float] | None = None
+    disturbance: Any = None
     duration: float = 10.0
 
     def run(self, plant: PlantLike, controller: ControllerLike, **options: Any) -> Trajectory:
@@ -85,7 +87,9 @@ class Scenario:
                        disturbance=self.disturbance, **options)
 
 
-def _signal(value: Signal | Sequence[float] | None, n: int, what: str) -> Signal:
+def as_signal(value: Signal | Sequence[float] | None, n: int, what: str) -> Signal:
+    """``value`` as a function of time: ``None`` is zeros, a constant is checked for its
+    length ``n`` and finiteness, a callable is returned as it is."""
     if value is None:
         zeros = np.zeros(n)
         return lambda t: zeros
@@ -98,16 +102,87 @@ def _signal(value: Signal | Sequence[float] | None, n: int, what: str) -> Signal
     return lambda t: const
 
 
+class Harness:
+    """A plant with its disturbance channels and constraints, one sample at a time: the
+    mechanism :func:`rollout` and the environments share.
+
+    Sample ``k`` (time ``k dt``): :meth:`observe` samples every channel in the state at the
+    sample's start and returns the measurement the controller sees (with the observation
+    disturbance); :meth:`apply` adds the action disturbance to the commanded input, holds
+    the body wrenches and the plant's disturbance vector, steps the plant and evaluates the
+    constraints on that sample's state, applied input and noise-free output.
+
+    Parameters
+    ----------
+    plant : PlantLike
+    disturbance : optional
+        Anything :func:`plantlab.plants.disturbances.as_channels` takes.
+    constraints : sequence of Constraint, optional
+    """
+
+    def __init__(self, plant: PlantLike, disturbance: Any = None,
+                 constraints: Sequence[Constraint] = ()) -> None:
+        self.plant = plant
+        self.channels = as_channels(disturbance, plant)
+        self.constraints = tuple(c.bind(plant) for c in unique_names(constraints))
+        self._plain = not self.channels.injections
+        self._outputs = any(c.signal == "output" for c in self.constraints)
+        self.k = 0
+        self.x = np.zeros(plant.nx)
+        self.sample: Sample | None = None
+
+    @property
+    def time(self) -> float:
+        """Time of the coming sample (s)."""
+        return self.k * self.plant.dt
+
+    def reset(self, x0: Sequence[float] | None = None, seed: int | None = None) -> None:
+        """Reset the plant to ``x0`` and restart the disturbances (from ``seed`` if given)."""
+        self._y = self.plant.reset(x0)
+        self.channels.reset(seed)
+        self.k = 0
+        self.sample = None
+
+    def observe(self) -> np.ndarray:
+        """Sample the channels at the coming sample; the measurement the controller sees."""
+        self.x = self.plant.state()
+        self.sample = self.channels.sample(self.time, self.x)
+        if self._outputs:
+            self._y_true = self.plant.output()
+        return self._y if self._plain else self._y + self.sample.observation
+
+    def apply(self, u: np.ndarray, step: Callable[..., tuple] | None = None
+              ) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+        """Step the plant with ``u`` over the observed sample (``step``: the plant's step
+        function to use); return the applied input, the saturation flags and each
+        constraint's excess over the sample."""
+        s = self.sample
+        if s is None:
+            raise PlantError("observe the sample before applying an input")
+        for body, wrench in s.wrenches.items():
+            self.plant.hold_body_wrench(body, wrench)
+        u_in = u if self._plain else u + s.action
+        self._y, applied, saturated = (step or self.plant.step)(u_in, s.dynamics)
+        values = {"state": self.x, "input": applied}
+        if self._outputs:
+            values["output"] = self._y_true
+        excess = {c.name: c.excess(values[c.signal]) for c in self.constraints}
+        self.k += 1
+        self.sample = None
+        return applied, saturated, excess
+
+
 def rollout(
     plant: PlantLike,
     controller: ControllerLike,
     reference: Signal | Sequence[float] | None = None,
     duration: float = 10.0,
     x0: Sequence[float] | None = None,
-    disturbance: Signal | Sequence[float] | None = None,
+    disturbance: Any = None,
     progress: bool = False,
     metadata: dict[str, Any] | None = None,
     stop: Callable[[float, np.ndarray], bool] | None = None,
+    constraints: Sequence[Constraint] = (),
 ) -> Trajectory:
     """Simulate ``plant`` under ``controller`` for ``duration`` seconds.
 
@@ -123,8 +198,12 @@ def rollout(
         Simulated time in seconds; ``round(duration / plant.dt)`` samples are taken.
     x0 : array_like, optional
         Initial declared state.
-    disturbance : callable or array_like, optional
-        ``w(t)`` with the shape of the plant's disturbance vector, held per sample.
+    disturbance : optional
+        ``w(t)`` or a constant with the shape of the plant's disturbance vector, a
+        :class:`plantlab.plants.disturbances.Disturbance` on it, or
+        :class:`plantlab.plants.disturbances.Channels` (observation, action and dynamics
+        channels); held per sample. The values are recorded: the plant's vector as
+        ``disturbance``, the other channels in ``injected``.
     progress : bool
         Show a progress bar.
     metadata : dict, optional
@@ -132,6 +211,8 @@ def rollout(
     stop : callable, optional
         ``stop(t, x)`` on the state at the start of each sample; the run ends (without
         that sample) the first time it is true, e.g. on convergence.
+    constraints : sequence of Constraint, optional
+        Evaluated every sample; each one's excess is recorded in ``constraints``.
 
     A plant that evaluates the law continuously (``plant.continuous_law``, a
     :class:`plantlab.plants.model_plant.ModelPlant` so configured) receives the
@@ -148,8 +229,8 @@ def rollout(
     if not (np.isfinite(duration) and duration > 0):
         raise PlantError(f"duration must be a positive number of seconds, got {duration!r}")
     n = max(1, int(round(duration / plant.dt)))
-    ref = _signal(reference, plant.ny, "reference")
-    dist = _signal(disturbance, plant.nw, "disturbance")
+    ref = as_signal(reference, plant.ny, "reference")
+    harness = Harness(plant, disturbance, constraints)
     nq = len(plant.positions())
     rec = {
         "time": np.arange(n) * plant.dt,
@@ -162,25 +243,31 @@ def rollout(
         "disturbance": np.empty((n, plant.nw)),
         "qpos": np.empty((n, nq)),
     }
+    sizes = {"observation": plant.ny, "action": plant.nu}
+    injected = {key: np.empty((n, sizes.get(key, 6))) for key in harness.channels.keys()}
+    limits = {c.name: np.empty(n) for c in harness.constraints}
     stats: dict[str, np.ndarray] = {}
-    y = plant.reset(x0)
+    harness.reset(x0)
     controller.reset()
     step = _step_function(plant, controller)
     done = n
     for k in progress_bar(range(n), enabled=progress, desc=f"rollout {plant.name}",
                           unit="step"):
         t = rec["time"][k]
-        x = plant.state()
+        y = harness.observe()
+        x, sample = harness.x, harness.sample
         if stop is not None and stop(t, x):
             done = k
             break
         r = np.asarray(ref(t), dtype=float)
-        w = np.asarray(dist(t), dtype=float)
         rec["state"][k] = x
         rec["qpos"][k] = plant.positions()
         rec["output"][k] = y
         rec["reference"][k] = r
-        rec["disturbance"][k] = w
+        rec["disturbance"][k] = sample.dynamics
+        for key, values in injected.items():
+            values[k] = (sample.wrenches[key[5:]] if key.startswith("body_")
+                         else getattr(sample, key))
         u = controller.compute(t, y, r)
         if u.shape != (plant.nu,) or not np.all(np.isfinite(u)):
             raise PlantError(
@@ -188,7 +275,9 @@ def rollout(
                 f"{u.tolist()} at t={t:.4f} s (need {plant.nu} finite values)"
             )
         rec["u_commanded"][k] = u
-        y, rec["u_applied"][k], rec["saturated"][k] = step(u, w)
+        rec["u_applied"][k], rec["saturated"][k], excess = harness.apply(u, step)
+        for name, value in excess.items():
+            limits[name][k] = value
         _record(stats, controller.stats, k, n)
         _record(stats, getattr(plant, "stats", {}), k, n, "plant_")
     rec = {key: value[:done] for key, value in rec.items()}
@@ -201,7 +290,9 @@ def rollout(
         "versions": package_versions(),
     }
     meta.update(metadata or {})
-    return Trajectory(**rec, final_state=plant.state(), stats=stats, metadata=meta)
+    return Trajectory(**rec, final_state=plant.state(), stats=stats, metadata=meta,
+                      injected={k: v[:done] for k, v in injected.items()},
+                      constraints={k: v[:done] for k, v in limits.items()})
 
 
 def _record(stats: dict[str, np.ndarray], values: dict[str, float], k: int, n: int,

@@ -8,7 +8,10 @@ Arrays, for ``N`` samples at ``t_k = k dt``: ``time (N,)``, ``state (N, nx)``,
 ``output (N, ny)`` (measured), ``reference (N, ny)``, ``u_commanded (N, nu)`` (from the
 controller), ``u_applied (N, nu)`` (after saturation, held over ``[t_k, t_k + dt)``),
 ``saturated (N, nu)``, ``disturbance (N, nw)``, ``qpos (N, nq)`` (MuJoCo positions, for
-video), ``final_state (nx,)``, and one ``stats_<name> (N,)`` per controller statistic.
+video), ``final_state (nx,)``, one ``stats_<name> (N,)`` per controller statistic, one
+``injected_<channel> (N, size)`` per disturbance channel other than the plant's vector
+(``observation``, ``action``, ``body_<name>``) and one ``constraint_<name> (N,)`` per
+constraint (its excess; ``> 0`` is a violation).
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ from plantlab.plants.errors import PlantError
 
 _ARRAYS = ("time", "state", "output", "reference", "u_commanded", "u_applied", "saturated",
            "disturbance", "qpos", "final_state")
+#: per-sample records beside the arrays, by file prefix: controller statistics, injected
+#: disturbances (channel name or ``body_NAME``), constraint excesses
+_EXTRAS = {"stats_": "stats", "injected_": "injected", "constraint_": "constraints"}
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 _VERSIONED = ("plantlab", "mujoco", "numpy", "scipy", "pin", "torch", "dm-control", "ruckig")
@@ -60,6 +66,8 @@ class Trajectory:
     final_state: np.ndarray
     stats: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     metadata: dict[str, Any] = dataclasses.field(default_factory=dict)
+    injected: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    constraints: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     @property
     def dt(self) -> float:
@@ -75,15 +83,17 @@ class Trajectory:
         for name, values in arrays.items():
             if values.dtype.kind == "f" and not np.all(np.isfinite(values)):
                 raise PlantError(f"trajectory field {name} holds NaN or inf; not saved")
-        arrays.update({f"stats_{k}": v for k, v in self.stats.items()})
+        for prefix, extra in _EXTRAS.items():
+            arrays.update({prefix + k: v for k, v in getattr(self, extra).items()})
         return save_arrays(path, arrays, self.metadata)
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
         """Read a trajectory written by :meth:`save`."""
         arrays, meta = load_arrays(path, _ARRAYS, "trajectory")
-        stats = {k[6:]: v for k, v in arrays.items() if k.startswith("stats_")}
-        return cls(**{name: arrays[name] for name in _ARRAYS}, stats=stats, metadata=meta)
+        extras = {extra: {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
+                  for prefix, extra in _EXTRAS.items()}
+        return cls(**{name: arrays[name] for name in _ARRAYS}, **extras, metadata=meta)
 
 
 def save_arrays(path: str | Path, arrays: dict[str, np.ndarray], metadata: dict[str, Any],

@@ -63,6 +63,36 @@ def write_video(
     return path
 
 
+class FrameRenderer:
+    """Off-screen frames of a MuJoCo plant's current state from its camera.
+
+    Raises
+    ------
+    PlantError
+        For a plant without a MuJoCo model, or a frame smaller than 16 x 16 pixels.
+    """
+
+    def __init__(self, plant: Plant, width: int = 320, height: int = 240) -> None:
+        model = getattr(plant, "model", None)
+        if not isinstance(model, mujoco.MjModel):
+            raise PlantError(f"{plant.name} has no MuJoCo model to render")
+        if width < 16 or height < 16:
+            raise PlantError("the frame must be at least 16 x 16 pixels")
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        self.plant = plant
+        self._renderer = mujoco.Renderer(model, height, width)
+
+    def render(self) -> np.ndarray:
+        """The current frame, ``(height, width, 3)`` uint8 RGB."""
+        self._renderer.update_scene(self.plant.data, camera=self.plant.camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        """Free the renderer's GL context."""
+        self._renderer.close()
+
+
 def render_rate(plant: Plant, width: int, height: int, frames: int = 100) -> float:
     """Frames per second of off-screen rendering (scene update + render) at a size."""
     import time

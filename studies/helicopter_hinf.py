@@ -77,6 +77,7 @@ from plantlab.controllers.population import (
     CMAESOptimiser,
     Optimiser,
 )
+from plantlab.plants.disturbances import Periodic, Step, Sum
 from plantlab.plants.metrics import integral_cost, rms, violations
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory
@@ -144,17 +145,15 @@ def guide_parameters(guide: BernsteinGuide, gains: np.ndarray) -> np.ndarray:
     return theta
 
 
-def disturbance(plant: Any):
-    """The document's disturbances as the plant's forces and torques, ``w(t)``."""
+def disturbance(plant: Any) -> Sum:
+    """The document's disturbances as the plant's forces and torques ``w(t)``: the known
+    constant accelerations (a step at 0) and the sinusoidal attitude disturbance."""
     p = plant.params
     force = p.mass * np.asarray(KNOWN_ACCELERATION)
     inertia = np.array([p.pitch_inertia, p.roll_inertia])
-
-    def w(t: float) -> np.ndarray:
-        return np.concatenate([force, inertia * ATTITUDE_AMPLITUDE
-                               * np.sin(ATTITUDE_FREQUENCY * t)])
-
-    return w
+    return Sum((Step(np.concatenate([force, np.zeros(2)])),
+                Periodic(ATTITUDE_FREQUENCY,
+                         sine=np.concatenate([np.zeros(2), inertia * ATTITUDE_AMPLITUDE]))))
 
 
 def inertia(plant: Any) -> np.ndarray:

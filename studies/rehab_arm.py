@@ -17,7 +17,6 @@ This module also declares the task as the arm's default scenario (:data:`SCENARI
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -30,6 +29,7 @@ from plantlab.controllers.registry import make_controller
 from plantlab.controllers.robot_nn import NNRobotController
 from plantlab.plants.arm import RehabArm
 from plantlab.plants.base import Plant
+from plantlab.plants.disturbances import Disturbance, Impulse, Mapped, Periodic, Sum, White
 from plantlab.plants.metrics import rms, saturated_samples, stat_percentiles, violations
 from plantlab.plants.references import JointTrajectory
 from plantlab.plants.rollout import Scenario
@@ -68,35 +68,26 @@ ROBUSTNESS = {
 options, force pulse (N))``; the controllers keep their nominal model."""
 
 
-@dataclasses.dataclass(frozen=True)
-class InteractionForce:
+PULSE_START, PULSE_DURATION = 10.0, 0.2
+"""The robustness cases' force pulse: from 10 s, for 0.2 s."""
+
+
+def interaction_force(dt: float, seed: int = 0, pulse: tuple[float, float] = (0.0, 0.0)
+                      ) -> Sum:
     """``f(t) = [sin t + 1 + d(t), 2 cos t + 0.5 + d(t)] + pulse(t)`` (N).
 
-    ``d`` is one standard-normal draw per control sample (seeded); the optional pulse adds
-    ``pulse_force`` during ``[pulse_start, pulse_start + pulse_duration)``.
+    ``d`` is one standard-normal draw per control sample ``dt`` (seeded), the same in both
+    components; the optional pulse adds ``pulse`` during ``[PULSE_START, PULSE_START +
+    PULSE_DURATION)``. Without the pulse it is what a model-based law knows of the force
+    (the pulse is unmodelled).
     """
-
-    dt: float
-    seed: int = 0
-    duration: float = DURATION
-    pulse_force: tuple[float, float] = (0.0, 0.0)
-    pulse_start: float = 10.0
-    pulse_duration: float = 0.2
-
-    def __post_init__(self) -> None:
-        count = int(np.ceil(self.duration / self.dt)) + 2
-        object.__setattr__(self, "_d", np.random.default_rng(self.seed).standard_normal(count))
-
-    def __call__(self, t: float) -> np.ndarray:
-        d = self._d[min(int(round(t / self.dt)), self._d.size - 1)]
-        f = np.array([np.sin(t) + 1.0 + d, 2.0 * np.cos(t) + 0.5 + d])
-        if self.pulse_start <= t < self.pulse_start + self.pulse_duration:
-            f = f + np.asarray(self.pulse_force)
-        return f
-
-    def nominal(self) -> InteractionForce:
-        """The same force without the (unmodelled) pulse: what a model-based law knows."""
-        return dataclasses.replace(self, pulse_force=(0.0, 0.0))
+    terms: list[Disturbance] = [
+        Periodic(omega=1.0, sine=[1.0, 0.0], cosine=[0.0, 2.0], offset=[1.0, 0.5]),
+        Mapped([[1.0], [1.0]], White(std=1.0, dt=dt, seed=seed)),
+    ]
+    if any(pulse):
+        terms.append(Impulse(pulse, PULSE_START, PULSE_DURATION))
+    return Sum(tuple(terms))
 
 
 def task_scenario(plant: Plant) -> Scenario:

@@ -306,10 +306,10 @@ def test_internal_bug_exits_1_with_traceback(capsys, monkeypatch):
 def test_internal_bug_in_simulate_exits_1_and_leaves_nothing(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
 
-    def broken(plant):
+    def broken(resolved, **options):
         raise RuntimeError("scenario bug")
 
-    monkeypatch.setattr("plantlab.cli.scenario", broken)
+    monkeypatch.setattr("plantlab.scenarios.run", broken)
     assert main(["simulate", "cartpole", "--out", str(tmp_path / "out")]) == 1
     err = capsys.readouterr().err
     assert "Traceback" in err and "scenario bug" in err
@@ -328,10 +328,10 @@ def test_plantlab_error_inside_simulate_exits_2_and_leaves_nothing(tmp_path, cap
                                                                    monkeypatch):
     monkeypatch.chdir(tmp_path)
 
-    def refused(plant):
+    def refused(resolved, **options):
         raise ControllerError("no scenario here")
 
-    monkeypatch.setattr("plantlab.cli.scenario", refused)
+    monkeypatch.setattr("plantlab.scenarios.run", refused)
     assert main(["simulate", "cartpole", "--out", str(tmp_path / "out")]) == 2
     assert one_line(capsys.readouterr().err) == "plantlab simulate: error: no scenario here"
     assert not list(tmp_path.iterdir())

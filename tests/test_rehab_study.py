@@ -11,15 +11,15 @@ from plantlab import plants
 from plantlab.cli import main
 from plantlab.controllers import make_controller
 from plantlab.plants.rollout import rollout
-from plantlab.studies.rehab_arm import KA, KB, TASK, InteractionForce, case_metrics, errors
+from plantlab.studies.rehab_arm import KA, KB, TASK, case_metrics, errors, interaction_force
 
 KEYS = {"max_abs_z1", "max_abs_z2", "rms_z1", "state_constraint_violations",
         "error_bound_violations", "max_abs_tau"}
 
 
 def test_interaction_force_is_seeded_and_has_the_study_mean():
-    f = InteractionForce(0.001, seed=3, duration=30.0)
-    g = InteractionForce(0.001, seed=3, duration=30.0)
+    f = interaction_force(0.001, seed=3)
+    g = interaction_force(0.001, seed=3)
     ts = np.arange(0, 30, 0.001)
     values = np.array([f(t) for t in ts])
     np.testing.assert_array_equal(values, np.array([g(t) for t in ts]))
@@ -27,9 +27,10 @@ def test_interaction_force_is_seeded_and_has_the_study_mean():
     d = values[:, 0] - (np.sin(ts) + 1)
     np.testing.assert_allclose(values[:, 1] - (2 * np.cos(ts) + 0.5), d, atol=1e-12)
     assert abs(d.mean()) < 0.03 and abs(d.std() - 1) < 0.03
-    pulsed = InteractionForce(0.001, 3, 30.0, pulse_force=(20.0, 0.0))
+    pulsed = interaction_force(0.001, 3, pulse=(20.0, 0.0))
     np.testing.assert_allclose(pulsed(10.1) - f(10.1), [20.0, 0.0])
-    np.testing.assert_allclose(pulsed.nominal()(10.1), f(10.1))
+    np.testing.assert_array_equal(pulsed(9.9), f(9.9))
+    np.testing.assert_array_equal(pulsed(10.25), f(10.25))  # the pulse lasts 0.2 s
 
 
 def test_error_metrics_on_a_known_trajectory():
