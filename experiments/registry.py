@@ -9,7 +9,8 @@ from plantlab.plugins import Registry
 EXPERIMENTS = Registry("experiment", "plantlab.experiments", {
     name: f"plantlab.experiments.{name.replace('-', '_')}:EXPERIMENT"
     for name in ("pneumatic-nngpc", "rehab-arm", "adp-power-plant", "adp-mujoco",
-                 "pendulum-enmpc", "omni-enmpc", "helicopter-hinf", "cartpole-lqr", "robust-mpc")
+                 "pendulum-enmpc", "omni-enmpc", "helicopter-hinf", "cartpole-lqr", "robust-mpc",
+                 "rl-vs-classic")
 }, error=ExperimentError)
 
 
