@@ -29,7 +29,7 @@ from plantlab.plants.trajectory import Trajectory, atomic_write, write_json
 from plantlab.plants.video import write_video
 from plantlab.studies import pneumatic_servo
 
-SUITES = ("plants", "identification", "nngpc", "adp", "enmpc", "robust_mpc")
+SUITES = ("plants", "identification", "nngpc", "adp", "enmpc", "robust_mpc", "envs")
 
 
 class UsageError(PlantlabError):
