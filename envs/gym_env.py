@@ -7,7 +7,8 @@ plant's declared signals and limits: the action space is the input box ``[u_min,
 clipped here), the observation space is unbounded (outputs, then the reference when the
 task tracks one). Seeding follows Gymnasium: ``reset(seed=...)`` seeds ``np_random``,
 which draws the initial state's spread and the disturbances' seeds. ``render()``
-(``render_mode="rgb_array"``) uses plantlab's off-screen renderer.
+(``render_mode="rgb_array"``, for plants with a MuJoCo model) uses plantlab's off-screen
+renderer.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium
+import mujoco
 import numpy as np
 from gymnasium import spaces
 
@@ -61,7 +63,11 @@ class PlantEnv(gymnasium.Env):
         self.action_space = spaces.Box(p.u_min, p.u_max, dtype=np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf,
                                             (self.episode.observation_size,), np.float64)
-        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / p.dt))}
+        renderable = isinstance(getattr(p, "model", None), mujoco.MjModel)
+        if render_mode is not None and not renderable:
+            raise PlantError(f"{p.name} has no MuJoCo model to render")
+        self.metadata = {"render_modes": ["rgb_array"] if renderable else [],
+                         "render_fps": max(1, round(1.0 / p.dt))}
         self.render_mode = render_mode
         self._size = (width, height)
         self._renderer: Any = None

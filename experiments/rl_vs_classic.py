@@ -9,7 +9,8 @@
    state box, |F| <= 60 N, reward minus the MPC stage cost): SAC sees the state, against
    the discrete LQR designed for that same cost.
 
-Both agents train with an evaluation-count budget (environment steps), then every
+Both agents train with an evaluation-count budget (environment steps; one torch thread by
+default, so that a seed gives the same agent on any machine), then every
 controller, the trained policies included (:class:`plantlab.controllers.policy
 .PolicyController`), runs through the same :func:`plantlab.plants.rollout.rollout` on the
 same scenarios: the step schedule for the servo, ``eval_runs`` initial states drawn from
@@ -213,10 +214,13 @@ def _plot(servo: dict[str, Trajectory], cart: dict[str, list[Trajectory]],
 def run(ctx: Context) -> Result:
     """Train, evaluate, compare (module docstring)."""
     _sb3()
+    import torch
+
     for key in ("pneumatic_steps", "cartpole_steps", "eval_runs", "net", "samples",
-                "restarts"):
+                "restarts", "torch_threads"):
         if int(ctx[key]) < 1:
             raise ExperimentError(f"rl-vs-classic: {key} must be >= 1, got {ctx[key]}")
+    torch.set_num_threads(int(ctx["torch_threads"]))  # the same numbers on every machine
     servo_metrics, servo_runs, (servo_model, servo_plant) = pneumatic(ctx)
     cart_metrics, cart_runs, (cart_model, cart_plant) = cartpole(ctx)
     _plot(servo_runs, cart_runs, {"pneumatic": servo_metrics["learning"],
@@ -240,9 +244,9 @@ EXPERIMENT = Experiment(
             "cart-pole regulation, on the same scenarios (needs the rl extra)",
     run=run,
     mode="physics",
-    settings={"pneumatic_steps": 20000, "cartpole_steps": 30000, "learning_starts": 1000,
+    settings={"pneumatic_steps": 30000, "cartpole_steps": 40000, "learning_starts": 1000,
               "net": 64, "eval_runs": 20, "samples": pneumatic_servo.SAMPLES,
-              "restarts": pneumatic_servo.RESTARTS, "video": True},
+              "restarts": pneumatic_servo.RESTARTS, "torch_threads": 1, "video": True},
     quick={"pneumatic_steps": 200, "cartpole_steps": 200, "learning_starts": 100,
            "eval_runs": 2, "samples": 400, "restarts": 1, "video": False},
 )

@@ -158,3 +158,38 @@ def test_plugin_controller_places_the_poles(plugin_path, monkeypatch):
                                rtol=1e-6)
     with pytest.raises(ControllerError, match="omega only"):
         make_controller("plantlab_plugin_example:PolePlacement", plant, gain=2.0)
+
+
+ENV_CHECK = """
+import unittest, warnings
+import gymnasium, plantlab
+from dm_env import test_utils
+from gymnasium.utils.env_checker import check_env
+from plantlab.envs.dm_control_env import environment
+
+warnings.simplefilter("ignore")
+for name, gid in (("rod-pendulum", "plantlab/RodPendulum-v0"),
+                  ("double-integrator", "plantlab/DoubleIntegrator-v0")):
+    env = gymnasium.make(gid)
+    check_env(env.unwrapped)
+    print(name, env.unwrapped.episode.task.name, env.observation_space.shape)
+
+    class Case(test_utils.EnvironmentTestMixin, unittest.TestCase):
+        def make_object_under_test(self, name=name):
+            return environment(name, random=0)
+
+    result = unittest.TextTestRunner(verbosity=0).run(
+        unittest.defaultTestLoader.loadTestsFromTestCase(Case))
+    assert result.wasSuccessful()
+"""
+
+
+def test_plugin_plants_are_environments_with_the_generic_task(plugin_path):
+    """Installed plugin plants get their ids by importing plantlab, their default scenario as
+    the task, and pass both checkers."""
+    env = {**os.environ, "PYTHONPATH": str(plugin_path)}
+    done = subprocess.run([sys.executable, "-c", ENV_CHECK], env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[:2] == ["rod-pendulum default-scenario (2,)",
+                                           "double-integrator default-scenario (2,)"]
