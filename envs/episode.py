@@ -7,7 +7,9 @@ channels and constraints of :func:`plantlab.plants.rollout.rollout`) and turns t
 cost into the reward (:mod:`plantlab.studies.tasks`). Observation: the measured outputs,
 followed by the reference at the same time when the task tracks one. The episode ends
 (``terminated``) when the simulation diverges or, with ``done_on_violation``, when a
-constraint is violated, and is truncated after the task's duration.
+constraint is violated, and is truncated after the task's duration. Ending on a violation
+charges the samples left at the task's ``failure_cost`` each (so that failing early never
+pays where every reward is a cost).
 """
 
 from __future__ import annotations
@@ -151,6 +153,8 @@ class Episode:
         info = {"time": t, "u_applied": applied, "saturated": saturated,
                 "constraint_excess": excess, "violated": violated}
         terminated = self.done_on_violation and violated
+        if terminated:  # the episode's remaining samples at the task's failure cost
+            reward -= self.task.failure_cost * (self.n_steps - harness.k)
         truncated = not terminated and harness.k >= self.n_steps
         return StepResult(self._obs.copy(), reward, terminated, truncated, info)
 

@@ -48,6 +48,10 @@ from plantlab.studies.tasks import Task, cost_function, task
 HISTORY = {"pneumatic": (4, 4), "cartpole": (1, 0)}
 """Observations and actions each agent sees: NNARX(4, 4, 1)'s regressor for the servo (it
 measures only the position), the state for the cart-pole."""
+DONE_ON_VIOLATION = {"pneumatic": False, "cartpole": True}
+"""Training episodes of the cart-pole end when the state leaves the box (charged the
+task's failure cost for the samples left), as a fallen pole teaches nothing more; the
+evaluation runs never stop early."""
 
 
 def _sb3() -> Any:
@@ -64,7 +68,8 @@ def make_env(plant: str) -> Any:
     from stable_baselines3.common.monitor import Monitor
 
     observations, actions = HISTORY[plant]
-    return Monitor(HistoryObservation(PlantEnv(plant), observations, actions))
+    env = PlantEnv(plant, done_on_violation=DONE_ON_VIOLATION[plant])
+    return Monitor(HistoryObservation(env, observations, actions))
 
 
 def train(plant: str, steps: int, seed: int, net: int, learning_starts: int, show: bool

@@ -68,6 +68,9 @@ class Task:
     plant_options : dict
         Constructor arguments the study runs the plant with (``dt``, ``substeps``,
         parameters).
+    failure_cost : float
+        What each sample left costs when an environment ends the episode at a violation
+        (``done_on_violation``); default 0.
     """
 
     name: str
@@ -83,6 +86,7 @@ class Task:
     duration: float = 10.0
     constraints: tuple[Constraint, ...] = ()
     plant_options: dict[str, Any] = dataclasses.field(default_factory=dict)
+    failure_cost: float = 0.0
 
     def weights(self, plant: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(Q, R, S)`` as matrices sized for ``plant``."""
@@ -134,13 +138,15 @@ def _pneumatic(_: type) -> Task:
 
 def _cartpole(_: type) -> Task:
     prob = robust_mpc.problem("cartpole")
+    corner = float(np.dot(prob.q, np.square(prob.x_bound)))
     return Task(
         name="regulate",
         description=("the robust-MPC study's cart-pole (SPEC §3, docs/robust-mpc.md): "
                      "balance upright from a random state in half the state box, |F| <= "
                      f"{prob.u_bound[0]:g} N as the actuator limit; reward: minus the MPC "
                      "stage cost x'Qx + u'Ru per sample, Q = diag(10, 10, 1, 1), R = 1e-3; "
-                     "the state box as a constraint"),
+                     "the state box as a constraint; ending at a violation costs each sample "
+                     f"left the stage cost at the box's corner ({corner:g})"),
         q=np.diag(prob.q), r=prob.r, integral=False,
         x0=np.zeros(4), x0_spread=0.5 * np.asarray(prob.x_bound),
         duration=prob.duration,
@@ -148,6 +154,7 @@ def _cartpole(_: type) -> Task:
                                     name="state_box"),),
         plant_options={"dt": prob.dt, "substeps": prob.physics_substeps,
                        "force_limit": float(prob.u_bound[0])},
+        failure_cost=corner,
     )
 
 

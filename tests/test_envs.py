@@ -115,9 +115,16 @@ def test_saturation_is_reported_and_violations_can_end_the_episode():
     _, _, terminated, _, info = env.step([100.0])  # beyond the 60 N limit
     assert info["saturated"].tolist() == [True] and info["u_applied"].tolist() == [60.0]
     while not terminated:
-        _, _, terminated, truncated, info = env.step([0.0])  # the pole falls
+        x = env.episode.plant.state()
+        _, reward, terminated, truncated, info = env.step([0.0])  # the pole falls
         assert not truncated
     assert info["violated"] and info["constraint_excess"]["state_box"] > 0
+    # the last sample's cost, and the samples left at the task's failure cost (the stage
+    # cost at the box's corner: 10 + 10 * 0.25 + 4 + 9)
+    left = env.episode.n_steps - env.episode.harness.k
+    stage = x @ np.diag([10.0, 10.0, 1.0, 1.0]) @ x
+    assert env.episode.task.failure_cost == pytest.approx(25.5)
+    assert reward == pytest.approx(-stage - 25.5 * left, rel=1e-12)
     free = PlantEnv("cartpole")
     free.reset(seed=0, options={"x0": [0.0, 0.45, 0.0, 0.0]})
     steps = 0
