@@ -26,10 +26,10 @@ from plantlab.plants.metrics import constraint_violation_steps, tracking_summary
 from plantlab.plants.outputs import check_output_file, staged_output
 from plantlab.plants.plotting import plot_response
 from plantlab.plants.trajectory import Trajectory, atomic_write, write_json
-from plantlab.plants.video import write_video
+from plantlab.plants.video import write_comparison, write_video
 from plantlab.studies import pneumatic_servo
 
-SUITES = ("plants", "identification", "nngpc", "adp", "enmpc", "robust_mpc", "envs")
+SUITES = ("plants", "identification", "nngpc", "adp", "enmpc", "robust_mpc", "envs", "video")
 
 
 class UsageError(PlantlabError):
@@ -131,7 +131,8 @@ def cmd_simulate(args: argparse.Namespace) -> None:
             **tracking_summary(traj),
             "constraint_violation_steps": constraint_violation_steps(traj)})
         if args.video:
-            write_video(plant, traj, args.video, fps=args.fps, progress=True)
+            write_video(plant, traj, args.video, fps=args.fps, progress=True,
+                        camera=args.camera)
     print(f"wrote {Path(args.out) / 'trajectory.npz'}, scenario.toml"
           + (f" and {args.video}" if args.video else ""))
 
@@ -152,14 +153,30 @@ def cmd_identify(args: argparse.Namespace) -> None:
     print(f"wrote {args.out}: model.npz, validation.json, datasets and figures")
 
 
+def _plant_of(traj: Trajectory) -> Any:
+    """The plant a saved trajectory was run on (name, sample time, substeps, parameters)."""
+    meta = traj.metadata.get("plant", {})
+    if "plant" not in meta:
+        raise UsageError("the trajectory's metadata names no plant")
+    options = {k: meta[k] for k in ("dt", "substeps") if k in meta}
+    return plants.make(meta["plant"], **options, **meta.get("params", {}))
+
+
 def cmd_video(args: argparse.Namespace) -> None:
     check_output_file(args.out, ".mp4")
-    traj = Trajectory.load(args.trajectory)
-    meta = traj.metadata["plant"]
-    plant = plants.make(meta["plant"], dt=meta["dt"], substeps=meta["substeps"],
-                        **meta["params"])
-    write_video(plant, traj, args.out, fps=args.fps, width=args.width, height=args.height,
-                progress=True)
+    runs = []
+    for path in args.trajectory:
+        traj = Trajectory.load(path)
+        runs.append((_plant_of(traj), traj))
+    models = {(p.mjcf_path.name, p.model.nq) for p, _ in runs}
+    if len(models) > 1:
+        raise UsageError("side by side needs trajectories of one model, got "
+                         + ", ".join(sorted(m for m, _ in models)))
+    if args.label and len(args.label) != len(runs):
+        raise UsageError(f"{len(args.label)} --label for {len(runs)} trajectories")
+    write_comparison(runs, args.out, fps=args.fps, width=args.width, height=args.height,
+                     camera=args.camera, readout=not args.no_readout, labels=args.label,
+                     reference=not args.no_reference, plot=args.plot, progress=True)
     print(f"wrote {args.out}")
 
 
@@ -237,6 +254,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="measurement-noise seed")
     p.add_argument("--video", metavar="FILE.mp4", help="also render an MP4")
     p.add_argument("--fps", type=float, default=30.0, help="video frames per second")
+    p.add_argument("--camera", help="a camera of the model for the video (default: the "
+                                    "plant's own)")
     p.add_argument("--out", required=True, help="output folder")
 
     p = command("identify", "excite a plant, fit an NNARX model, validate it", cmd_identify)
@@ -252,12 +271,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="excitation and training seed")
     p.add_argument("--out", required=True, help="output folder")
 
-    p = command("video", "render a saved trajectory to MP4", cmd_video)
-    p.add_argument("trajectory", help="a trajectory.npz written by plantlab")
+    p = command("video", "render saved trajectories to MP4 (several: side by side)",
+                cmd_video)
+    p.add_argument("trajectory", nargs="+",
+                   help="trajectory.npz files written by plantlab, of one model")
     p.add_argument("--out", required=True, help="the .mp4 to write")
     p.add_argument("--fps", type=float, default=30.0, help="frames per second")
-    p.add_argument("--width", type=int, default=640, help="frame width (pixels)")
-    p.add_argument("--height", type=int, default=480, help="frame height (pixels)")
+    p.add_argument("--width", type=int, default=640, help="panel width (pixels)")
+    p.add_argument("--height", type=int, default=480, help="panel height (pixels)")
+    p.add_argument("--camera", help="a camera of the model (default: the plant's own)")
+    p.add_argument("--plot", action="store_true",
+                   help="a plot of the main output and input beside each scene")
+    p.add_argument("--label", action="append",
+                   help="a caption per trajectory, in order (default: controller and plant)")
+    p.add_argument("--no-readout", action="store_true",
+                   help="no time, controller and signal readout")
+    p.add_argument("--no-reference", action="store_true",
+                   help="no ghost of the plant at the reference")
 
     p = command("run", "run a registered experiment", cmd_run)
     p.add_argument("experiment", help=experiment_help)

@@ -1,8 +1,8 @@
 """Speed and scale benchmarks (tables and --json), each beside a peer.
 
-Suites: ``plants``, ``identification``, ``nngpc``, ``adp``, ``enmpc``, ``robust_mpc`` and
-``envs``, one module each (:mod:`plantlab.bench.plants`, ...). ``plantlab bench`` runs them
-all.
+Suites: ``plants``, ``identification``, ``nngpc``, ``adp``, ``enmpc``, ``robust_mpc``,
+``envs`` and ``video``, one module each (:mod:`plantlab.bench.plants`, ...).
+``plantlab bench`` runs them all.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import json
 def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
                plants: list[str] | None = None) -> list[dict]:
     """Run the named suites; print one table each (or all rows as one JSON list)."""
-    from plantlab.bench import adp, common, enmpc, envs, identification, nngpc, robust_mpc
+    from plantlab.bench import adp, common, enmpc, envs, identification, nngpc, robust_mpc, video
     from plantlab.bench import plants as plant_bench
 
     rows: list[dict] = []
@@ -30,6 +30,8 @@ def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
             part = robust_mpc.run(quick)
         elif suite == "envs":
             part = envs.run(quick)
+        elif suite == "video":
+            part = video.run(quick)
         elif suite == "nngpc":
             table, loop_ms = nngpc.run(quick)
             part = nngpc.rows(table, loop_ms)

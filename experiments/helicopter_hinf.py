@@ -22,7 +22,7 @@ from plantlab.experiments.framework import Context, Experiment, Result
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.progress import progress as progress_bar
 from plantlab.plants.trajectory import Trajectory
-from plantlab.plants.video import write_video
+from plantlab.plants.video import write_comparison
 from plantlab.studies import helicopter_hinf as study
 
 
@@ -86,8 +86,9 @@ def run(ctx: Context) -> Result:
               f"helicopter, {mode.replace('_', ' ')}: FL (poles -{study.FL_POLE:g}) vs H-inf "
               "GPMN-ENMPC")
         if mode == "physics_mode" and ctx["video"]:
-            write_video(plant, trajs["hinf_enmpc"], ctx.out / "helicopter_hinf.mp4",
-                        width=480, height=360, progress=ctx.progress)
+            write_comparison([(plant, trajs["fl"]), (plant, trajs["hinf_enmpc"])],
+                             ctx.out / "helicopter_hinf.mp4", width=480, height=360,
+                             labels=("FL", "H-inf GPMN-ENMPC"), progress=ctx.progress)
     rows = [{"case": key, **{mode: {label: r[key] for label, r in results[mode].items()}
                              for mode in modes}}
             for key in ("index", "max_position_error_m", "rms_position_error_m",

@@ -97,7 +97,7 @@ from plantlab.plants.omni import OmniRobot
 from plantlab.plants.progress import progress as progress_bar
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory
-from plantlab.plants.video import write_video
+from plantlab.plants.video import write_comparison
 from plantlab.studies import omni_enmpc as study
 
 VIDEO_SIZE = (480, 360)
@@ -266,7 +266,8 @@ def _figures(ctx: Context, plant: OmniRobot, x0: tuple,
              paper_runs: list[dict[str, Trajectory]],
              physics_trajs: list[dict[str, Trajectory]]) -> None:
     """``responses.png`` (first state), ``paths.png`` (every state run), the first
-    state's physics ENMPC run as ``physics_enmpc.npz`` and (with ``video``) its MP4."""
+    state's physics ENMPC run as ``physics_enmpc.npz`` and (with ``video``) the MP4 of it
+    beside FL's."""
     shown = ("fl", "enmpc")
     plot_responses({"paper": {n: paper_runs[0][n] for n in shown},
                     "physics": physics_trajs[0]}, x0, ctx.out / "responses.png")
@@ -276,8 +277,10 @@ def _figures(ctx: Context, plant: OmniRobot, x0: tuple,
     traj = physics_trajs[0]["enmpc"]
     traj.save(ctx.out / "physics_enmpc.npz")
     if ctx["video"]:
-        write_video(plant, traj, ctx.out / "physics_enmpc.mp4", fps=30, width=VIDEO_SIZE[0],
-                    height=VIDEO_SIZE[1], progress=ctx.progress)
+        write_comparison([(plant, physics_trajs[0][n]) for n in shown],
+                         ctx.out / "physics_enmpc.mp4", fps=30, width=VIDEO_SIZE[0],
+                         height=VIDEO_SIZE[1], labels=("FL", "GPMN-ENMPC"),
+                         progress=ctx.progress)
 
 
 EXPERIMENT = Experiment(

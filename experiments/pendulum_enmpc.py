@@ -46,7 +46,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import mujoco
 import numpy as np
 
 from plantlab.experiments.framework import Context, Experiment, Result
@@ -139,10 +138,8 @@ def plot_fig7(runs: dict[tuple[Case, str], Trajectory], cases: tuple[Case, ...],
 
 
 def write_tracking_video(traj: Trajectory, path: Path, quick: bool, progress: bool) -> Path:
-    """MP4 of a physics run, the camera following the cart-pole's centre of mass."""
+    """MP4 of a physics run (the cart-pole's camera follows the cart)."""
     plant = study.physics_plant()
-    camera = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_CAMERA, plant.camera)
-    plant.model.cam_mode[camera] = mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM
     size = (320, 240) if quick else (640, 480)
     return write_video(plant, traj, path, fps=30, width=size[0], height=size[1],
                        progress=progress)

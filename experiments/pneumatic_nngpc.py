@@ -11,7 +11,7 @@
    with the study's clipping and with the reference previewed.
 3. Write ``metrics.json`` (ours beside the document's qualitative result), the figures
    (training data like Fig. 2, closed loop like Fig. 3, validation), ``trajectory.npz``,
-   and ``pneumatic.mp4``.
+   and ``pneumatic.mp4`` (NNGPC beside the plant's PID baseline, which also runs the steps).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import numpy as np
 
 from plantlab import plants
 from plantlab.controllers.nngpc import NNGPC
+from plantlab.controllers.registry import make_controller
 from plantlab.experiments.framework import Context, Experiment, Result
 from plantlab.identification.nnarx import Lags
 from plantlab.identification.pipeline import identify
@@ -29,7 +30,7 @@ from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.metrics import rms, stat_percentiles, tracking_error
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory
-from plantlab.plants.video import write_video
+from plantlab.plants.video import write_comparison
 from plantlab.studies import pneumatic_servo as study
 
 
@@ -75,11 +76,13 @@ def run(ctx: Context) -> Result:
                       duration)
     previewed = rollout(plant, NNGPC(ident.model, plant.dt, preview=reference), reference,
                         duration)
+    pid = rollout(plant, make_controller("baseline", plant, reference), reference, duration)
     traj.save(ctx.out / "trajectory.npz")
     plot_closed_loop(traj, ctx.out / "closed_loop.png")
     if ctx["video"]:
-        write_video(plant, traj, ctx.out / "pneumatic.mp4", fps=30, width=480, height=480,
-                    progress=ctx.progress)
+        write_comparison([(plant, traj), (plant, pid)], ctx.out / "pneumatic.mp4", fps=30,
+                         width=400, height=480, labels=("NNGPC", "PID (the plant's baseline)"),
+                         progress=ctx.progress)
     stats = traj.stats
     overshoots = study.step_overshoots(traj, levels, study.HOLD_S)
     cost_in, cost_clip = stats["cost_inside"], stats["cost_clip"]
@@ -106,6 +109,10 @@ def run(ctx: Context) -> Result:
             "max_clip_excess": float(np.max(cost_clip - cost_in)),
             "clip_tracking_rmse": _rmse(clipped),
             "clip_max_overshoot_pct": max(study.step_overshoots(clipped, levels, study.HOLD_S)),
+        },
+        "pid": {  # the plant's baseline on the same steps (the video's right panel)
+            "tracking_rmse": _rmse(pid),
+            "max_overshoot_pct": max(study.step_overshoots(pid, levels, study.HOLD_S)),
         },
         "preview": {  # beyond the study: the reference known N2 samples ahead
             "tracking_rmse": _rmse(previewed),

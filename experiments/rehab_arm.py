@@ -23,8 +23,11 @@ from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.progress import progress as progress_bar
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory, write_json
-from plantlab.plants.video import write_video
+from plantlab.plants.video import write_comparison
 from plantlab.studies import rehab_arm as study
+
+LABELS = {"mb": "BLF model-based", "nn": "BLF adaptive NN", "pd": "joint PD"}
+"""The controllers the video compares (physics mode, side by side)."""
 
 
 def simulate(plant: Plant, model_plant: Plant, seed: int, duration: float,
@@ -100,9 +103,11 @@ def run(ctx: Context) -> Result:
         for c, traj in runs.items():
             if isinstance(traj, Trajectory):
                 traj.save(ctx.out / f"{mode}_{c}.npz")
-        if mode == "physics" and ctx["video"] and isinstance(runs["mb"], Trajectory):
-            write_video(model_plant, runs["mb"], ctx.out / "arm_mb.mp4", fps=30, width=480,
-                        height=480, progress=ctx.progress)
+        shown = [c for c in ("mb", "nn", "pd") if isinstance(runs[c], Trajectory)]
+        if mode == "physics" and ctx["video"] and shown:
+            write_comparison([(model_plant, runs[c]) for c in shown], ctx.out / "arm_mb.mp4",
+                             fps=30, width=400, height=400,
+                             labels=[LABELS[c] for c in shown], progress=ctx.progress)
     if ctx["robustness"]:
         metrics["robustness"] = {}
         for case, (params, options, pulse) in study.ROBUSTNESS.items():

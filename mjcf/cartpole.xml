@@ -18,6 +18,7 @@
              damping="0"/>
       <inertial pos="0 0 0" mass="8" diaginertia="0.1 0.1 0.1"/>
       <geom name="cart" type="box" size="0.2 0.12 0.08" material="blue"/>
+      <camera name="track" mode="trackcom" pos="0 -3.2 0.7" xyaxes="1 0 0 0 0.12 1"/>
       <body name="pole" pos="0 0 0">
         <joint name="hinge" type="hinge" axis="0 1 0" damping="0"/>
         <inertial pos="0 0 0.5" mass="2" diaginertia="0.1666666667 0.1666666667 1e-6"/>

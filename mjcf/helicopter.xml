@@ -17,7 +17,7 @@
       <joint name="x" type="slide" axis="1 0 0"/>
       <joint name="y" type="slide" axis="0 1 0"/>
       <inertial pos="0 0 0" mass="1e-6" diaginertia="1e-9 1e-9 1e-9"/>
-      <camera name="main" pos="-3.2 -3.2 2.2" xyaxes="0.707 -0.707 0 0.35 0.35 0.87"
+      <camera name="main" pos="-1.5 -1.5 0.9" xyaxes="0.707 -0.707 0 0.3 0.3 0.9"
               mode="trackcom"/>
       <body name="gimbal" pos="0 0 0">
         <joint name="pitch" type="hinge" axis="0 1 0"/>

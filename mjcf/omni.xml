@@ -50,7 +50,7 @@
       <geom name="heading" type="box" pos="0.16 0 0.125" size="0.07 0.02 0.006"
             material="accent"/>
       <site name="center" pos="0 0 0.09" size="0.02"/>
-      <camera name="main" mode="trackcom" pos="0 -2.6 2.4" xyaxes="1 0 0 0 0.68 0.73"/>
+      <camera name="main" mode="trackcom" pos="0 -1.5 1.4" xyaxes="1 0 0 0 0.68 0.73"/>
       <!-- wheel 1: drives along body angle 120 deg, sits at 210 deg -->
       <body name="wheel1" pos="-0.173205 -0.1 0" xyaxes="-0.866025 -0.5 0 0.5 -0.866025 0">
         <joint name="wheel1" class="wheel"/>

@@ -393,6 +393,9 @@ class Plant(SampledPlant):
     default_dt: ClassVar[float]
     default_substeps: ClassVar[int]
     camera: ClassVar[str] = "main"
+    #: outputs or inputs a video's readout shows (default: the first two outputs and the
+    #: first input)
+    readout: ClassVar[tuple[str, ...]] = ()
     #: True when the plant integrates states outside MuJoCo (then ``mujoco.rollout``
     #: batches cannot simulate it)
     python_dynamics: ClassVar[bool] = False
@@ -553,6 +556,27 @@ class Plant(SampledPlant):
     def _apply_input(self, u: np.ndarray) -> None:
         """Write the (saturated) input to the model (default: actuator ``ctrl``)."""
         self.data.ctrl[self._actuator_ids] = u
+
+    def reference_qpos(self, r: Sequence[float]) -> np.ndarray | None:
+        """MuJoCo positions of the plant placed at the reference ``r`` (its ghost in videos),
+        or ``None`` where the reference names no configuration.
+
+        Default: where the outputs are the declared state, ``r`` written as the state into a
+        scratch copy of the data (the plant's own :meth:`_write_state`; joints the state
+        does not hold keep their current positions).
+        """
+        if tuple(self.output_signal.names) != tuple(self.state_signal.names):
+            return None
+        saved = self.data
+        self.data = mujoco.MjData(self.model)
+        self.data.qpos[:] = saved.qpos
+        try:
+            self._write_state(np.asarray(r, float))
+            return self.data.qpos.copy()
+        except PlantError:
+            return None
+        finally:
+            self.data = saved
 
     def hold_body_wrench(self, body: str, wrench: Sequence[float]) -> None:
         """Apply the world-frame wrench ``[fx, fy, fz, tx, ty, tz]`` (N, N m) at the centre

@@ -52,6 +52,8 @@ class CartPole(JointStatePlant):
     disturbance_joints = ("slider", "hinge")
     default_dt = 0.01
     default_substeps = 5
+    camera = "track"  # follows the cart (the fixed "main" shows the whole rail)
+    readout = ("pole_angle", "cart_position", "force")
     baseline = "lqr"
     #: LQR on MuJoCo's linearisation at the upright: Q on [x, theta, x', theta'], R on u
     controller_defaults = {"lqr": {"q": (1.0, 20.0, 0.5, 0.5), "r": (1e-3,)}}

@@ -45,6 +45,7 @@ class PlanarHelicopter(JointStatePlant):
         ("m", "m/s", "m", "m/s", "rad", "rad/s", "rad", "rad/s"),
     )
     input_signal = Signal(("pitch_torque", "roll_torque"), ("N m", "N m"))
+    readout = ("x", "y", "pitch_torque")
     output_signal = state_signal
     disturbance_signal = Signal(
         ("force_x", "force_y", "torque_pitch", "torque_roll"), ("N", "N", "N m", "N m")

@@ -217,6 +217,7 @@ class OmniRobot(Plant):
     input_signal = Signal(WHEELS, ("N m", "N m", "N m"))
     output_signal = state_signal
     disturbance_signal = Signal(("force_x", "force_y", "torque_yaw"), ("N", "N", "N m"))
+    readout = ("x", "y", "yaw")
     disturbance_joints = ("x", "y", "yaw")
     default_dt = 0.002
     default_substeps = 2

@@ -371,6 +371,12 @@ class PneumaticServo(Plant):
     def output(self) -> np.ndarray:
         return np.array([self.data.qpos[0]])
 
+    def reference_qpos(self, r: Sequence[float]) -> np.ndarray:
+        """The piston and load at the set-point (the reference is the position)."""
+        qpos = self.data.qpos.copy()
+        qpos[0] = float(np.asarray(r, float).reshape(-1)[0])
+        return qpos
+
     # ------------------------------------------------------------ named accessors
     def position(self) -> float:
         """Piston position from mid-stroke (m, up positive)."""
