@@ -7,9 +7,11 @@ channels and constraints of :func:`plantlab.plants.rollout.rollout`) and turns t
 cost into the reward (:mod:`plantlab.studies.tasks`). Observation: the measured outputs,
 followed by the reference at the same time when the task tracks one. The episode ends
 (``terminated``) when the simulation diverges or, with ``done_on_violation``, when a
-constraint is violated, and is truncated after the task's duration. Ending on a violation
-charges the samples left at the task's ``failure_cost`` each (so that failing early never
-pays where every reward is a cost).
+constraint is violated, and is truncated after the task's duration. Ending on a divergence
+or a violation charges the samples left at the task's ``failure_cost`` each (so that
+failing early never pays where every reward is a cost). Each reset reseeds the plant's
+measurement noise from the episode's generator, so an episode's noise follows the
+environment's seed.
 """
 
 from __future__ import annotations
@@ -101,6 +103,8 @@ class Episode:
         seeded from ``rng``; return the first observation."""
         start = self.initial_state(rng) if x0 is None else np.asarray(x0, float)
         seed = int(rng.integers(2**31 - 1))
+        self.plant.seed = seed + 2**31  # its measurement noise, apart from the disturbances'
+        # streams (seed + 1000 i + j)
         self.harness = Harness(self.plant, self._channels(seed), self.task.constraints)
         self.harness.reset(start, seed)
         self._u_prev = np.zeros(self.plant.nu)
@@ -142,9 +146,10 @@ class Episode:
         error = self.plant.output() - self.reference()
         try:
             applied, saturated, excess = harness.apply(u)
-        except PlantError as exc:  # the simulation diverged: end the episode
+        except PlantError as exc:  # the simulation diverged: end the episode, at a cost
+            left = self.n_steps - harness.k
             self.harness = None
-            return StepResult(self._obs.copy(), 0.0, True, False,
+            return StepResult(self._obs.copy(), -self.task.failure_cost * left, True, False,
                               {"time": t, "diverged": str(exc)})
         reward = -self.cost(error, applied, applied - self._u_prev)
         self._u_prev = applied

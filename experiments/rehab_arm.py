@@ -95,9 +95,12 @@ def run(ctx: Context) -> Result:
     duration = ctx["duration"]
     model_plant = plants.make("arm", **study.SAMPLING)
     metrics: dict = {}
+    mb_runs: list[tuple[Plant, Trajectory]] = []
     for mode, name in (("paper", "arm-nominal"), ("physics", "arm")):
-        runs = simulate(plants.make(name, **study.SAMPLING), model_plant, ctx.seed, duration,
-                        progress=ctx.progress)
+        plant = plants.make(name, **study.SAMPLING)
+        runs = simulate(plant, model_plant, ctx.seed, duration, progress=ctx.progress)
+        if isinstance(runs["mb"], Trajectory):
+            mb_runs.append((plant, runs["mb"]))
         metrics[mode] = {c: study.case_metrics(traj) for c, traj in runs.items()}
         plot_study(runs, ctx.out / f"{mode}_mode.png", f"rehab arm, {mode} mode ({name})")
         for c, traj in runs.items():
@@ -108,6 +111,11 @@ def run(ctx: Context) -> Result:
             write_comparison([(model_plant, runs[c]) for c in shown], ctx.out / "arm_mb.mp4",
                              fps=30, width=400, height=400,
                              labels=[LABELS[c] for c in shown], progress=ctx.progress)
+    if ctx["video"] and len(mb_runs) == 2:  # the same law on the study's equations and on MuJoCo
+        write_comparison(mb_runs, ctx.out / "arm_paper_vs_physics.mp4", fps=30, width=400,
+                         height=400, labels=("MB, paper mode (closed forms, RK4)",
+                                             "MB, physics mode (MuJoCo)"),
+                         progress=ctx.progress)
     if ctx["robustness"]:
         metrics["robustness"] = {}
         for case, (params, options, pulse) in study.ROBUSTNESS.items():

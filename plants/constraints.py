@@ -118,6 +118,8 @@ def from_config(config: Any, where: str = "constraint") -> Constraint:
     unknown = sorted(set(config) - known)
     if unknown:
         raise PlantError(f"{where}.{unknown[0]}: unknown key (known: {', '.join(sorted(known))})")
+    if not isinstance(config.get("name", ""), str):
+        raise PlantError(f"{where}.name: a string, got {config['name']!r}")
     if config.get("signal") not in SIGNALS:
         raise PlantError(f"{where}.signal: one of {', '.join(SIGNALS)}, got "
                          f"{config.get('signal')!r}")

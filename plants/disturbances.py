@@ -50,8 +50,20 @@ def _vector(value: Any, what: str, size: int | None = None) -> np.ndarray:
     return arr
 
 
+def _seed(value: Any, what: str) -> int:
+    """A seed: an integer >= 0 (not a boolean, not a fraction)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise PlantError(f"{what} must be an integer >= 0, got {value!r}")
+    return int(value)
+
+
 def _positive(value: Any, what: str) -> float:
-    v = float(value)
+    if isinstance(value, bool):
+        raise PlantError(f"{what} must be a positive number, got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise PlantError(f"{what} must be a positive number, got {value!r}") from exc
     if not (np.isfinite(v) and v > 0):
         raise PlantError(f"{what} must be a positive number, got {value!r}")
     return v
@@ -147,7 +159,7 @@ class Periodic(Disturbance):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "omega", _positive(self.omega, "periodic omega"))
-        parts = [np.atleast_1d(np.asarray(getattr(self, k), float))
+        parts = [np.atleast_1d(_vector(getattr(self, k), f"periodic {k}"))
                  for k in ("sine", "cosine", "offset")]
         size = max(p.size for p in parts)
         for key in ("sine", "cosine", "offset"):
@@ -170,12 +182,12 @@ class _Random(Disturbance):
 
     def _init_random(self) -> None:
         object.__setattr__(self, "dt", _positive(self.dt, f"{self.kind} dt"))
-        object.__setattr__(self, "seed", int(self.seed))
+        object.__setattr__(self, "seed", _seed(self.seed, f"{self.kind} seed"))
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:
-            object.__setattr__(self, "seed", int(seed))
+            object.__setattr__(self, "seed", _seed(seed, f"{self.kind} seed"))
         object.__setattr__(self, "_rng", np.random.default_rng(self.seed))
         object.__setattr__(self, "_values", np.empty((0, self.size)))
 
@@ -290,14 +302,19 @@ class StateDependent(Disturbance):
         if (self.gain is None) == (self.function is None):
             raise PlantError("state_dependent needs a gain matrix or a function, not both")
         if self.gain is not None:
-            gain = np.atleast_2d(np.asarray(self.gain, float))
+            try:
+                gain = np.atleast_2d(np.asarray(self.gain, float))
+            except (TypeError, ValueError) as exc:
+                raise PlantError(f"state_dependent gain must be a numeric matrix: {exc}") from exc
             if gain.ndim != 2 or not np.all(np.isfinite(gain)):
                 raise PlantError("state_dependent gain must be a finite matrix")
             object.__setattr__(self, "gain", gain)
         if self.offset is None and self.gain is not None:
             object.__setattr__(self, "offset", np.zeros(self.gain.shape[0]))
         if self.offset is not None:
-            object.__setattr__(self, "offset", _vector(self.offset, "state_dependent offset"))
+            object.__setattr__(self, "offset", _vector(
+                self.offset, "state_dependent offset",
+                None if self.gain is None else self.gain.shape[0]))
 
     @property
     def size(self) -> int:  # type: ignore[override]
@@ -361,7 +378,10 @@ class Mapped(Disturbance):
     kind = "mapped"
 
     def __post_init__(self) -> None:
-        matrix = np.atleast_2d(np.asarray(self.matrix, float))
+        try:
+            matrix = np.atleast_2d(np.asarray(self.matrix, float))
+        except (TypeError, ValueError) as exc:
+            raise PlantError(f"mapped matrix must be a numeric matrix: {exc}") from exc
         if matrix.ndim != 2 or matrix.shape[1] != self.of.size or not np.all(
                 np.isfinite(matrix)):
             raise PlantError(f"mapped matrix must be finite with {self.of.size} columns, "
@@ -414,9 +434,7 @@ def from_config(config: Any, where: str = "disturbance") -> Disturbance:
         args["of"] = from_config(args.get("of"), f"{where}.of")
     try:
         return cls(**args)
-    except TypeError as exc:
-        raise PlantError(f"{where}: {exc}") from exc
-    except PlantError as exc:
+    except (PlantError, TypeError, ValueError) as exc:
         raise PlantError(f"{where}: {exc}") from exc
 
 

@@ -22,9 +22,10 @@ class Constant:
     kind = "constant"
 
     def __init__(self, value: Sequence[float]) -> None:
-        self.value = np.asarray(value, dtype=float).reshape(-1)
-        if not np.all(np.isfinite(self.value)):
-            raise PlantError("reference must be finite")
+        self.value = np.asarray(value, dtype=float)
+        if self.value.ndim > 1 or not np.all(np.isfinite(self.value)):
+            raise PlantError("a constant reference must be a finite vector")
+        self.value = self.value.reshape(-1)
 
     def __call__(self, t: float) -> np.ndarray:
         return self.value
@@ -76,6 +77,10 @@ class SmoothMoves:
         limits = (max_velocity, max_acceleration, max_jerk)
         if not all(np.isfinite(v) and v > 0 for v in limits) or not np.all(np.isfinite(goals)):
             raise PlantError("smooth_moves: limits must be finite and > 0, targets finite")
+        if not isinstance(with_rate, bool):
+            raise PlantError(f"smooth_moves: with_rate must be true or false, got {with_rate!r}")
+        if times_arr.ndim != 1:
+            raise PlantError("smooth_moves: times must be a list of numbers")
         self.times, self.targets = times_arr, goals
         self.max_velocity, self.max_acceleration, self.max_jerk = (float(v) for v in limits)
         self.with_rate = bool(with_rate)

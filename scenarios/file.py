@@ -42,10 +42,12 @@ that file again gives the same trajectory, bit for bit.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import inspect
 import math
 import tomllib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -69,11 +71,20 @@ class ScenarioError(PlantlabError):
 
 
 TOP = {"seed": int, "duration": float, "initial_state": list, "plant": dict,
-       "controller": dict, "reference": dict, "disturbance": list, "constraint": list}
+       "controller": dict, "reference": dict, "disturbance": list, "constraint": list,
+       "plant_default_disturbance": bool}
 PLANT = {"name": str, "dt": float, "substeps": int, "noise_std": (float, list),
          "mjcf_path": str, "params": dict}
 CONTROLLER = {"name": str, "params": dict}
 RANDOM_KINDS = ("white", "uniform", "brownian")
+PLANT_DEFAULT = "plant_default"
+"""Reference kind of a default scenario's reference that is a plain function: the plant's
+code gives it again (reproducible with the same plantlab version, recorded in the run)."""
+MAX_SAMPLES = 1e7
+"""The most samples a run may take."""
+BAD_VALUE = (PlantlabError, TypeError, ValueError, IndexError, KeyError, OverflowError,
+             ZeroDivisionError)
+"""What building a part from a bad value raises."""
 
 
 # ------------------------------------------------------------------------ reading
@@ -176,10 +187,8 @@ def _plant(config: dict[str, Any], seed: int) -> Any:
             if key not in known:
                 raise ScenarioError(f"plant.params.{key}: unknown parameter of {cls.name} "
                                     f"(known: {', '.join(known)})")
-    try:
+    with _guard("plant"):
         return cls(seed=seed, **options, **params)
-    except (PlantlabError, TypeError) as exc:
-        raise ScenarioError(f"plant: {exc}") from exc
 
 
 def _resolved_plant(plant: Any, table: dict[str, Any]) -> dict[str, Any]:
@@ -198,6 +207,109 @@ def _resolved_plant(plant: Any, table: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+@contextlib.contextmanager
+def _guard(where: str) -> Iterator[None]:
+    """Turn what a bad value raises while a part is built into a :class:`ScenarioError`
+    naming ``where``."""
+    try:
+        yield
+    except ScenarioError:
+        raise
+    except BAD_VALUE as exc:
+        text = str(exc)
+        raise ScenarioError(text if text.startswith(where) else f"{where}: {text}") from exc
+
+
+def _no_bools(value: Any, where: str, allowed: tuple[str, ...] = ()) -> None:
+    """Refuse ``true``/``false`` where numbers belong (TOML booleans would pass as 1, 0)."""
+    if isinstance(value, bool):
+        raise ScenarioError(f"{where}: expected a number, got {str(value).lower()}")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            if k not in allowed:
+                _no_bools(v, f"{where}.{k}", allowed)
+    if isinstance(value, list):
+        for i, v in enumerate(value):
+            _no_bools(v, f"{where}[{i}]", allowed)
+
+
+def _vector(value: Any, n: int, where: str, names: tuple[str, ...]) -> list[float]:
+    _no_bools(value, where)
+    with _guard(where):
+        arr = np.asarray(value, float)
+    if arr.shape != (n,):
+        raise ScenarioError(f"{where}: needs {n} values ({', '.join(names)}), got shape "
+                            f"{list(np.shape(value))}")
+    return arr.tolist()
+
+
+def _reference_config(config: dict[str, Any], scenario: Any, plant: Any) -> dict[str, Any]:
+    """The reference table: the file's, else the default scenario's (a non-declarative one
+    as ``plant_default``: the plant's code gives it again)."""
+    if "reference" in config:
+        _no_bools(config["reference"], "reference", ("with_rate",))
+        return config["reference"]
+    ref = scenario.reference
+    if ref is None:
+        return Constant(np.zeros(plant.ny)).config()
+    if hasattr(ref, "config"):
+        return ref.config()
+    if not callable(ref):
+        return Constant(ref).config()
+    return {"kind": PLANT_DEFAULT}
+
+
+def _reference(config: dict[str, Any], plant: Any) -> Any:
+    """The reference a resolved table describes."""
+    if config.get("kind") == PLANT_DEFAULT:
+        return default_scenario(plant).reference
+    with _guard("reference"):
+        reference = reference_from_config(config, "reference")
+        value = np.asarray(reference(0.0), float)
+    if value.shape != (plant.ny,):
+        raise ScenarioError(f"reference: needs {plant.ny} values "
+                            f"({', '.join(plant.output_signal.names)}), got {value.size}")
+    return reference
+
+
+def _controller_params(name: str, plant: Any, given: dict[str, Any]) -> dict[str, Any]:
+    """The law's own keyword defaults that a file can hold (numbers, strings, booleans,
+    lists), then the plant's declared defaults for it, then ``given``."""
+    law = CONTROLLERS.resolve(name)
+    signatures = []
+    with contextlib.suppress(TypeError, ValueError):
+        if isinstance(law, type) and "from_plant" in vars(law):
+            signatures.append(inspect.signature(law.from_plant))
+            if any(p.kind is p.VAR_KEYWORD for p in signatures[0].parameters.values()):
+                signatures.append(inspect.signature(law))  # from_plant forwards the rest
+        else:
+            signatures.append(inspect.signature(law))
+    params: dict[str, Any] = {}
+    for signature in signatures:
+        for p in signature.parameters.values():
+            if (p.default is not p.empty and p.kind is not p.VAR_KEYWORD
+                    and p.name not in ("plant", "reference") and _writable(p.default)):
+                params.setdefault(p.name, p.default)
+    return _plain({**params, **plant.controller_defaults.get(name, {}), **given})
+
+
+def _writable(value: Any) -> bool:
+    if isinstance(value, (bool, int, str)):
+        return True
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, (list, tuple)):
+        return all(_writable(v) for v in value)
+    return False
+
+
+def _absolute_paths(params: dict[str, Any]) -> dict[str, Any]:
+    """Parameters naming existing files, as absolute paths (the file may be rerun from
+    another folder)."""
+    return {k: str(Path(v).resolve()) if isinstance(v, str) and Path(v).is_file() else v
+            for k, v in params.items()}
+
+
 def resolve(config: dict[str, Any]) -> dict[str, Any]:
     """Check a scenario (see the module docstring) and fill in every default.
 
@@ -208,41 +320,32 @@ def resolve(config: dict[str, Any]) -> dict[str, Any]:
         infinite numbers, unknown plants, controllers, parameters or kinds, bad shapes.
     """
     config = _check_keys(config, TOP, "")
-    seed = int(config.get("seed", 0))
+    seed = config.get("seed", 0)
+    if seed < 0:
+        raise ScenarioError(f"seed: must be >= 0, got {seed}")
+    if isinstance(config.get("plant"), dict):
+        _no_bools(config["plant"].get("params", {}), "plant.params")
+        if isinstance(config["plant"].get("mjcf_path"), str):
+            config = {**config, "plant": {**config["plant"], "mjcf_path": str(
+                Path(config["plant"]["mjcf_path"]).resolve())}}
     plant = _plant(config, seed)
     scenario = default_scenario(plant)
     out: dict[str, Any] = {"seed": seed}
     duration = float(config.get("duration", scenario.duration))
-    if not duration > 0:
-        raise ScenarioError(f"duration: must be > 0 s, got {duration}")
+    if not duration > 0 or duration / plant.dt > MAX_SAMPLES:
+        raise ScenarioError(f"duration: must be > 0 s and at most {MAX_SAMPLES:g} samples, "
+                            f"got {duration} s")
     out["duration"] = duration
     out["plant"] = _resolved_plant(plant, config["plant"])
 
     x0 = config.get("initial_state", scenario.x0)
-    x0 = plant.default_state() if x0 is None else x0
-    x0 = np.asarray(x0, float).reshape(-1)
-    if x0.shape != (plant.nx,):
-        raise ScenarioError(f"initial_state: needs {plant.nx} values "
-                            f"({', '.join(plant.state_signal.names)}), got {x0.size}")
-    out["initial_state"] = x0.tolist()
+    out["initial_state"] = _vector(plant.default_state() if x0 is None else x0, plant.nx,
+                                   "initial_state", plant.state_signal.names)
 
-    if "reference" in config:
-        ref_config = config["reference"]
-    elif scenario.reference is None:
-        ref_config = Constant(np.zeros(plant.ny)).config()
-    elif hasattr(scenario.reference, "config"):
-        ref_config = scenario.reference.config()
-    else:
-        raise ScenarioError(f"{plant.name}'s default reference is not declarative; give a "
-                            "[reference] table")
-    try:
-        reference = reference_from_config(ref_config, "reference")
-    except PlantlabError as exc:
-        raise ScenarioError(str(exc)) from exc
-    if np.asarray(reference(0.0)).shape != (plant.ny,):
-        raise ScenarioError(f"reference: needs {plant.ny} values "
-                            f"({', '.join(plant.output_signal.names)})")
-    out["reference"] = reference.config()
+    out["reference"] = _reference_config(config, scenario, plant)
+    reference = _reference(out["reference"], plant)
+    if out["reference"].get("kind") != PLANT_DEFAULT:
+        out["reference"] = reference.config()
 
     controller = _check_keys(config.get("controller", {}), CONTROLLER, "controller")
     name = controller.get("name", "baseline")
@@ -251,35 +354,39 @@ def resolve(config: dict[str, Any]) -> dict[str, Any]:
         if name is None:
             raise ScenarioError(f"controller.name: {plant.name} declares no baseline; name "
                                 "a controller")
-    try:
+    with _guard("controller.name"):
         CONTROLLERS.resolve(name)
-    except PlantlabError as exc:
-        raise ScenarioError(f"controller.name: {exc}") from exc
-    params = {**plant.controller_defaults.get(name, {}), **controller.get("params", {})}
-    try:
+    params = _absolute_paths(_controller_params(name, plant, controller.get("params", {})))
+    with _guard("controller.params"):
         make_controller(name, plant, reference, **params)
-    except PlantlabError as exc:
-        raise ScenarioError(f"controller.params: {exc}") from exc
     out["controller"] = {"name": name, "params": params}
 
-    items = list(config.get("disturbance", []))
-    if isinstance(scenario.disturbance, Disturbance):
-        items.append({"channel": "dynamics", **scenario.disturbance.config()})
-    elif scenario.disturbance is not None:
-        raise ScenarioError(f"{plant.name}'s default disturbance is not declarative")
+    plant_default = False
+    if "disturbance" in config:  # the file's replace the default scenario's
+        items = list(config["disturbance"])
+        _no_bools(items, "disturbance")
+    elif scenario.disturbance is None:
+        items = []
+    elif isinstance(scenario.disturbance, Disturbance):
+        items = [{"channel": "dynamics", **scenario.disturbance.config()}]
+    elif not callable(scenario.disturbance):
+        items = [{"channel": "dynamics", "kind": "step",
+                  "magnitude": np.asarray(scenario.disturbance, float).tolist()}]
+    else:  # a plain w(t): the plant's code gives it again
+        items, plant_default = [], True
     items = _seed_disturbances(items, seed)
-    channels = _channels(items, plant)
-    out["disturbance"] = channels.config()
+    channels = _channels(items, plant, plant_default)
+    out["disturbance"] = [inj.config() for inj in channels.injections]
+    if plant_default:
+        out["plant_default_disturbance"] = True
 
     constraints = []
     for i, item in enumerate(config.get("constraint", [])):
         if isinstance(item, dict) and "name" not in item:
             item = {**item, "name": f"{item.get('signal', 'constraint')}_{i}"}
-        try:
+        _no_bools(item, f"constraint[{i}]")
+        with _guard(f"constraint[{i}]"):
             constraints.append(constraint_from_config(item, f"constraint[{i}]").bind(plant))
-        except PlantlabError as exc:
-            raise ScenarioError(str(exc) if str(exc).startswith("constraint[")
-                                else f"constraint[{i}]: {exc}") from exc
     names = [c.name for c in constraints]
     if len(set(names)) != len(names):
         raise ScenarioError(f"constraint: names must differ, got {names}")
@@ -287,12 +394,22 @@ def resolve(config: dict[str, Any]) -> dict[str, Any]:
     return _plain(out)
 
 
-def _channels(items: list[Any], plant: Any) -> Channels:
-    try:
-        return channels_from_config(items, "disturbance").bind(plant, "disturbance")
-    except PlantlabError as exc:
-        raise ScenarioError(str(exc) if str(exc).startswith("disturbance")
-                            else f"disturbance: {exc}") from exc
+def _channels(items: list[Any], plant: Any, plant_default: bool = False) -> Channels:
+    """The disturbance channels of ``items`` (and the plant's default ``w(t)``), bound to
+    ``plant`` and tried once at the initial time (a shape error shows here, not mid-run)."""
+    with _guard("disturbance"):
+        channels = channels_from_config(items, "disturbance")
+        if plant_default:
+            channels = Channels(channels.injections, signal=default_scenario(plant).disturbance)
+        channels.bind(plant, "disturbance")
+    for i, inj in enumerate(channels.injections):
+        with _guard(f"disturbance[{i}]"):
+            value = np.asarray(inj.disturbance(0.0, plant.state()), float)
+            inj.disturbance.reset()
+        if value.shape != (inj.disturbance.size,):
+            raise ScenarioError(f"disturbance[{i}]: gives {value.size} values, declares "
+                                f"{inj.disturbance.size}")
+    return channels
 
 
 # ------------------------------------------------------------------------ running
@@ -301,10 +418,11 @@ def run(resolved: dict[str, Any], metadata: dict[str, Any] | None = None,
     """Simulate a :func:`resolve` d scenario; return the trajectory and the plant."""
     seed = resolved["seed"]
     plant = _plant(resolved, seed)
-    reference = reference_from_config(resolved["reference"])
+    reference = _reference(resolved["reference"], plant)
     controller = make_controller(resolved["controller"]["name"], plant, reference,
                                  **resolved["controller"]["params"])
-    channels = _channels(resolved["disturbance"], plant)
+    channels = _channels(resolved["disturbance"], plant,
+                         resolved.get("plant_default_disturbance", False))
     constraints = [constraint_from_config(c) for c in resolved["constraint"]]
     traj = rollout(plant, controller, reference, resolved["duration"],
                    resolved["initial_state"], disturbance=channels, constraints=constraints,

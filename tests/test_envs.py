@@ -176,3 +176,17 @@ def test_tracking_tasks_observe_the_reference():
     for _ in range(10):
         obs, *_ = env.step([0.0])
     assert obs[1] == pytest.approx(0.01)
+
+
+def test_measurement_noise_follows_the_environment_seed():
+    def run(env, seed):
+        obs = [env.reset(seed=seed)[0]]
+        for _ in range(10):
+            obs.append(env.step([0.0])[0])
+        return np.array(obs)
+
+    env = PlantEnv("cartpole", noise_std=0.1)
+    first = run(env, 0)
+    np.testing.assert_array_equal(run(env, 0), first)  # the same env, reset again
+    np.testing.assert_array_equal(run(PlantEnv("cartpole", noise_std=0.1), 0), first)
+    assert not np.allclose(run(env, 1), first)

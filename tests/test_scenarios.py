@@ -9,6 +9,9 @@ import numpy as np
 import pytest
 
 from plantlab.cli import main
+from plantlab.plants.disturbances import Step
+from plantlab.plants.registry import plant_class
+from plantlab.plants.rollout import Scenario
 from plantlab.scenarios import ScenarioError, dumps, resolve
 
 FILE = """
@@ -116,6 +119,40 @@ def test_every_simulate_writes_a_scenario_that_reproduces_it(tmp_path, argv):
     ("[reference]\nkind = 'ramp'\n[plant]\nname = 'cartpole'", "reference.kind"),
     ("seed = 1", "plant: expected a table"),
     ("[plant\nname = 'cartpole'", "not a readable TOML"),
+    ("seed = -3\n[plant]\nname = 'cartpole'", "seed: must be >= 0"),
+    ("[plant]\nname = 'cartpole'\n[plant.params]\npole_mass = 'heavy'", "plant"),
+    ("[plant]\nname = 'cartpole'\n[plant.params]\npole_mass = true",
+     "plant.params.pole_mass: expected a number"),
+    ("initial_state = ['a', 0.2, 0.0, 0.0]\n[plant]\nname = 'cartpole'", "initial_state"),
+    ("initial_state = [[0.0, 0.2], [0.0, 0.0]]\n[plant]\nname = 'cartpole'",
+     "initial_state: needs 4"),
+    ("duration = 1e300\n[plant]\nname = 'cartpole'", "duration: must be > 0 s and at most"),
+    ("[plant]\nname = 'cartpole'\n[controller]\nname = 'lqr'\n[controller.params]\n"
+     "q = 'abc'", "controller.params"),
+    ("[plant]\nname = 'cartpole'\n[[disturbance]]\nchannel = 'dynamics'\nkind = 'white'\n"
+     "std = [1.0, 0.0]\ndt = 'abc'", r"disturbance\[0\]"),
+    ("[plant]\nname = 'cartpole'\n[[disturbance]]\nchannel = 'dynamics'\nkind = 'white'\n"
+     "std = [1.0, 0.0]\ndt = 0.01\nseed = -1", r"disturbance\[0\].*seed"),
+    ("[plant]\nname = 'cartpole'\n[[disturbance]]\nchannel = 'dynamics'\nkind = 'white'\n"
+     "std = [1.0, 0.0]\ndt = 0.01\nseed = 1.5", r"disturbance\[0\].*seed"),
+    ("[plant]\nname = 'cartpole'\n[[disturbance]]\nchannel = 'dynamics'\n"
+     "kind = 'periodic'\nomega = 1.0\nsine = ['a', 'b']", r"disturbance\[0\]"),
+    ("[plant]\nname = 'cartpole'\n[[disturbance]]\nchannel = 'dynamics'\n"
+     "kind = 'state_dependent'\ngain = [[1.0], [1.0, 2.0]]", r"disturbance\[0\]"),
+    ("[plant]\nname = 'cartpole'\n[[disturbance]]\nchannel = 'dynamics'\n"
+     "kind = 'state_dependent'\ngain = [[1.0, 0, 0, 0], [0, 1.0, 0, 0]]\noffset = [1.0]",
+     r"disturbance\[0\]"),
+    ("[plant]\nname = 'cartpole'\n[[disturbance]]\nchannel = 'dynamics'\n"
+     "kind = 'state_dependent'\ngain = [[1.0, 0], [0, 1.0]]", r"disturbance\[0\]"),
+    ("[plant]\nname = 'cartpole'\n[[disturbance]]\nchannel = 'dynamics'\nkind = 'mapped'\n"
+     "matrix = [['a'], ['b']]\nof = {kind = 'step', magnitude = [1.0]}", r"disturbance\[0\]"),
+    ("[plant]\nname = 'cartpole'\n[[constraint]]\nname = 5\nsignal = 'state'\n"
+     "upper = [1.0, 1.0, 1.0, 1.0]", r"constraint\[0\].name"),
+    ("[plant]\nname = 'pneumatic'\n[reference]\nkind = 'smooth_moves'\ntimes = [0.0, 1.0]\n"
+     "targets = [0.0, 0.1]\nmax_velocity = 1.0\nmax_acceleration = 1.0\nmax_jerk = 1.0\n"
+     "with_rate = 'no'", "reference.*with_rate"),
+    ("[plant]\nname = 'arm'\n[reference]\nkind = 'joint_trajectory'\namplitude = [1.0, 2.0]\n"
+     "omega = 0.5\nphase = [0.0, 1.0]\noffset = [0.0, 0.0, 0.0]", "reference"),
 ])
 def test_bad_files_exit_2_naming_the_key_and_write_nothing(tmp_path, capsys, text, where):
     (tmp_path / "bad.toml").write_text(text)
@@ -144,3 +181,43 @@ def test_resolving_is_idempotent_and_dumps_round_trip():
     assert again == resolved
     with pytest.raises(ScenarioError, match="duration: must be > 0"):
         resolve({"plant": {"name": "cartpole"}, "duration": -1.0})
+
+
+class DisturbedCartPole(plant_class("cartpole")):
+    """A plugin-style plant whose default scenario has a declarative disturbance and a plain
+    function as its reference."""
+
+    def default_scenario(self) -> Scenario:
+        return Scenario(x0=[0.0, 0.1, 0.0, 0.0], reference=lambda t: np.zeros(4),
+                        disturbance=Step([5.0, 0.0], time=0.5), duration=1.0)
+
+
+def test_a_plants_default_disturbance_and_function_reference_reproduce(tmp_path):
+    spec = f"{__name__}:DisturbedCartPole"
+    first, second = tmp_path / "a", tmp_path / "b"
+    assert main(["simulate", spec, "--out", str(first)]) == 0
+    resolved = tomllib.loads((first / "scenario.toml").read_text())
+    assert len(resolved["disturbance"]) == 1  # the default, once
+    assert resolved["reference"] == {"kind": "plant_default"}
+    assert main(["simulate", "--config", str(first / "scenario.toml"), "--out",
+                 str(second)]) == 0
+    _same_run(first, second)
+    assert (second / "scenario.toml").read_text() == (first / "scenario.toml").read_text()
+    # the file's disturbances replace the default scenario's
+    assert resolve({"plant": {"name": spec}, "disturbance": []})["disturbance"] == []
+
+
+def test_relative_files_are_written_as_absolute_paths(tmp_path, monkeypatch):
+    import shutil
+
+    from plantlab import mjcf
+
+    shutil.copy(mjcf.path("cartpole.xml"), tmp_path / "my_cartpole.xml")
+    shutil.copy(mjcf.path("common.xml"), tmp_path / "common.xml")
+    monkeypatch.chdir(tmp_path)
+    resolved = resolve({"plant": {"name": "cartpole", "mjcf_path": "my_cartpole.xml"}})
+    assert resolved["plant"]["mjcf_path"] == str(tmp_path / "my_cartpole.xml")
+    pid = resolve({"plant": {"name": "pneumatic"}, "controller": {"name": "pid"}})
+    assert pid["controller"]["params"]["kp"] == 40.0  # the plant's declared default
+    pd = resolve({"plant": {"name": "arm"}, "controller": {"name": "pd"}})
+    assert pd["controller"]["params"]["gravity_compensation"] is False  # the law's own
