@@ -10,6 +10,7 @@ output.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import math
 import sys
@@ -25,6 +26,7 @@ from plantlab.experiments.registry import experiment, experiment_names
 from plantlab.plants.metrics import constraint_violation_steps, tracking_summary
 from plantlab.plants.outputs import check_output_file, staged_output
 from plantlab.plants.plotting import plot_response
+from plantlab.plants.registry import plant_class
 from plantlab.plants.trajectory import Trajectory, atomic_write, write_json
 from plantlab.plants.video import write_comparison, write_video
 from plantlab.studies import pneumatic_servo
@@ -158,8 +160,10 @@ def _plant_of(traj: Trajectory) -> Any:
     meta = traj.metadata.get("plant", {})
     if "plant" not in meta:
         raise UsageError("the trajectory's metadata names no plant")
-    options = {k: meta[k] for k in ("dt", "substeps") if k in meta}
-    return plants.make(meta["plant"], **options, **meta.get("params", {}))
+    cls = plant_class(meta["plant"])
+    named = inspect.signature(cls).parameters  # options its constructor names
+    options = {k: meta[k] for k in ("dt", "substeps") if k in meta and k in named}
+    return cls(**options, **meta.get("params", {}))
 
 
 def cmd_video(args: argparse.Namespace) -> None:
@@ -168,7 +172,7 @@ def cmd_video(args: argparse.Namespace) -> None:
     for path in args.trajectory:
         traj = Trajectory.load(path)
         runs.append((_plant_of(traj), traj))
-    models = {(p.mjcf_path.name, p.model.nq) for p, _ in runs}
+    models = {(getattr(p, "mjcf_path", Path(p.name)).name, len(t.qpos[0])) for p, t in runs}
     if len(models) > 1:
         raise UsageError("side by side needs trajectories of one model, got "
                          + ", ".join(sorted(m for m, _ in models)))

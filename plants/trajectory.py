@@ -71,7 +71,8 @@ class Trajectory:
 
     @property
     def dt(self) -> float:
-        return float(self.metadata.get("plant", {}).get("dt", self.time[1] - self.time[0]))
+        dt = self.metadata.get("plant", {}).get("dt")
+        return float(dt if dt is not None else self.time[1] - self.time[0])
 
     def __len__(self) -> int:
         return len(self.time)

@@ -7,7 +7,8 @@ pneumatic set-point, the cart-pole's upright, the omni robot's and the helicopte
 targets, the arm's desired pose), an **on-screen readout** (time, controller, the plant's key
 signals with units: :attr:`plantlab.plants.base.Plant.readout`) and optionally a **plot
 panel** beside it (the main output against its reference and the first input, drawn up to
-the frame's time: the figure is drawn once, each frame only masks its future).
+the frame's time: the figure is drawn once with and once without its data, and each frame
+copies the data's past).
 :func:`write_comparison` puts several trajectories of one model side by side, labelled and
 time-aligned. Files are written under a temporary name and renamed when complete.
 """
@@ -63,6 +64,8 @@ def camera_id(plant: Plant, camera: str | None) -> int:
 
 def _number(value: float) -> str:
     """Three decimals for readable magnitudes, three significant digits otherwise."""
+    if not np.isfinite(value):
+        return str(value)
     return f"{value:+.3f}" if 1e-3 <= abs(value) < 1e4 or value == 0 else (
         f"{value:+.3g}" if abs(value) >= 1e4 else "+0.000" if value >= 0 else "-0.000")
 
@@ -167,11 +170,12 @@ class _PlotPanel:
         shown = plant.readout or ()
         j = next((out.names.index(n) for n in shown if n in out.names), 0)
         m = next((inp.names.index(n) for n in shown if n in inp.names), 0)
-        ax_y.plot(traj.time, traj.reference[:, j], "k--", lw=1.0, label="reference")
-        ax_y.plot(traj.time, traj.output[:, j], lw=1.4, label=out.names[j])
+        data = [*ax_y.plot(traj.time, traj.reference[:, j], "k--", lw=1.0, label="reference"),
+                *ax_y.plot(traj.time, traj.output[:, j], lw=1.4, label=out.names[j])]
         ax_y.set_ylabel(f"{out.names[j]} ({out.units[j]})", fontsize=8)
         ax_y.legend(fontsize=7, loc="upper right")
-        ax_u.step(traj.time, traj.u_applied[:, m], where="post", lw=1.0, color="tab:orange")
+        data += ax_u.step(traj.time, traj.u_applied[:, m], where="post", lw=1.0,
+                          color="tab:orange")
         ax_u.set_ylabel(f"{inp.names[m]} ({inp.units[m]})", fontsize=8)
         ax_u.set_xlabel("time (s)", fontsize=8)
         for ax in (ax_y, ax_u):
@@ -179,7 +183,11 @@ class _PlotPanel:
             ax.grid(alpha=0.3)
         fig.tight_layout()
         fig.canvas.draw()
-        self.image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        self.full = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        for line in data:  # the same figure without the data: axes, ticks, legend
+            line.set_visible(False)
+        fig.canvas.draw()
+        self.background = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
         self.axes = []
         for ax in (ax_y, ax_u):
             x0, y0, x1, y1 = ax.bbox.extents
@@ -188,10 +196,11 @@ class _PlotPanel:
         plt.close(fig)
 
     def draw(self, t: float) -> np.ndarray:
-        image = self.image.copy()
+        """The axes with the data up to ``t`` and a cursor at ``t``."""
+        image = self.background.copy()
         for transform, rows, left, right in self.axes:
             x = int(np.clip(transform.transform((t, 0.0))[0], left, right))
-            image[rows, x + 1:right] = 255  # the future, blanked
+            image[rows, left:x] = self.full[rows, left:x]
             image[rows, x] = (200, 40, 40)  # the cursor
         return image
 
@@ -236,8 +245,9 @@ class Panel:
         self.data.qpos[:] = self.qpos[i]
         mujoco.mj_forward(model, self.data)
         self.renderer.update_scene(self.data, camera=self.camera)
-        if self.reference:
-            self.ghost.qpos[:] = self._ghost_qpos(k)
+        ghost = self._ghost_qpos(k) if self.reference else None
+        if ghost is not None:
+            self.ghost.qpos[:] = ghost
             mujoco.mj_kinematics(model, self.ghost)
             scene = self.renderer.scene
             first = scene.ngeom
@@ -276,8 +286,9 @@ def write_comparison(
     plot: bool = False,
     labels: Sequence[str] | None = None,
 ) -> Path:
-    """Render the trajectories side by side (one ``width x height`` panel each, time-aligned
-    over the longest; a shorter run holds its last frame) into an H.264 MP4.
+    """Render the trajectories side by side (one ``width x height`` panel each, both rounded
+    down to a multiple of 8 pixels; time-aligned over the longest run, a shorter one holds
+    its last frame) into an H.264 MP4.
 
     ``runs`` pairs each trajectory with a plant of its model (paper and physics mode of one
     MJCF may be mixed). ``labels`` caption the panels (default: controller and plant name).
@@ -290,14 +301,15 @@ def write_comparison(
     """
     if not runs:
         raise PlantError("nothing to render: give at least one trajectory")
-    if fps <= 0 or width < 16 or height < 16:
-        raise PlantError("fps must be > 0 and the frame at least 16 x 16 pixels")
+    if not (np.isfinite(fps) and fps > 0) or width < 16 or height < 16:
+        raise PlantError("fps must be a finite number > 0 and the frame at least 16 x 16 "
+                         "pixels")
     path = Path(path)
     if path.suffix.lower() != ".mp4":
         raise PlantError(f"video path must end in .mp4, got {path}")
     if labels is not None and len(labels) != len(runs):
         raise PlantError(f"{len(labels)} labels for {len(runs)} trajectories")
-    width, height = 16 * (width // 16), 16 * (height // 16)
+    width, height = 8 * (width // 8), 8 * (height // 8)  # the H.264 writer's macro blocks
     duration = max(t.time[-1] + t.dt for _, t in runs)
     times = np.arange(0.0, duration, 1.0 / fps)
     captions = labels or ([f"{t.metadata.get('controller', {}).get('controller', '?')} "

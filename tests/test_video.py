@@ -67,9 +67,14 @@ def test_the_plot_panel_shows_the_run_up_to_the_frame_time():
     early = _frame(plant, traj, i=3, plot=True)
     late = _frame(plant, traj, i=29, plot=True)
     assert early.shape == late.shape == (H, 2 * W, 3)
-    right = slice(int(1.6 * W), int(1.9 * W))  # the later half of the time axis
-    assert early[:, right].min() > 200 or np.mean(early[:, right] > 240) > 0.95
-    assert np.mean(late[:, right] < 200) > np.mean(early[:, right] < 200)
+
+    def coloured(image):  # the data's lines (blue, orange); axes, grid, text are grey
+        part = image[H // 2:, int(1.6 * W):int(1.95 * W)].astype(int)  # the input's axes,
+        return int(np.sum(part.max(axis=2) - part.min(axis=2) > 80))  # its later times
+
+    assert coloured(early) == 0 < coloured(late)
+    # the axes, ticks and legend are there from the first frame
+    assert np.array_equal(early[:, W:][:10], late[:, W:][:10])
 
 
 def test_side_by_side_width_and_captions(tmp_path):
@@ -109,3 +114,12 @@ def test_side_by_side_refuses_two_models(tmp_path, capsys):
     assert main(["video", str(tmp_path / "a.npz"), str(tmp_path / "b.npz"), "--out",
                  str(tmp_path / "v.mp4")]) == 2
     assert "one model" in capsys.readouterr().err
+
+
+def test_single_sample_runs_and_pluginless_edge_cases_render(tmp_path):
+    plant, traj = _cartpole_run(duration=0.01)  # one sample: one frame
+    out = write_comparison([(plant, traj)], tmp_path / "one.mp4", width=100, height=70)
+    frame = imageio.get_reader(out).get_data(0)
+    assert frame.shape == (64, 96, 3)  # sizes round down to multiples of 8
+    with pytest.raises(PlantError, match="finite"):
+        write_comparison([(plant, traj)], tmp_path / "x.mp4", fps=float("inf"))
