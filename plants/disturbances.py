@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from plantlab.plants.errors import PlantError
+from plantlab.plants.errors import PlantError, kind_and_arguments
 
 CHANNELS = ("observation", "action", "dynamics")
 
@@ -412,18 +412,10 @@ def from_config(config: Any, where: str = "disturbance") -> Disturbance:
         Naming the key path ``where`` for an unknown kind, unknown or missing keys, or bad
         values.
     """
-    if not isinstance(config, dict):
-        raise PlantError(f"{where}: expected a table with a kind, got {config!r}")
-    kind = config.get("kind")
-    if kind not in KINDS:
-        raise PlantError(f"{where}.kind: one of {', '.join(KINDS)}, got {kind!r}")
-    cls = KINDS[kind]
-    args = {k: v for k, v in config.items() if k != "kind"}
-    known = {f.name for f in dataclasses.fields(cls)} - {"function"}  # type: ignore[arg-type]
-    unknown = sorted(set(args) - known)
-    if unknown:
-        raise PlantError(f"{where}.{unknown[0]}: unknown key for a {kind} disturbance "
-                         f"(known: {', '.join(sorted(known))})")
+    cls, args = kind_and_arguments(
+        config, KINDS, where, "disturbance",
+        lambda c: {f.name for f in dataclasses.fields(c)} - {"function"})
+    kind = cls.kind
     if kind == "sum":
         terms = args.get("terms")
         if not isinstance(terms, list):

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
+
 import numpy as np
 
 from plantlab.errors import PlantlabError
@@ -15,3 +18,23 @@ def check_finite(values: np.ndarray, what: str) -> None:
     """Raise :class:`PlantError` naming ``what`` if ``values`` holds NaN or inf."""
     if not np.all(np.isfinite(values)):
         raise PlantError(f"{what} must be finite, got {np.asarray(values).tolist()}")
+
+
+def kind_and_arguments(config: Any, kinds: Mapping[str, type], where: str, what: str,
+                       known: Callable[[type], Iterable[str]]) -> tuple[type, dict[str, Any]]:
+    """The class a declarative table ``{kind, ...}`` names among ``kinds`` and its other
+    keys, refusing a non-table, an unknown kind or a key ``known(cls)`` does not list
+    (errors name the key path ``where``; ``what`` names the thing, e.g. "disturbance")."""
+    if not isinstance(config, dict):
+        raise PlantError(f"{where}: expected a table with a kind, got {config!r}")
+    kind = config.get("kind")
+    if kind not in kinds:
+        raise PlantError(f"{where}.kind: one of {', '.join(kinds)}, got {kind!r}")
+    cls = kinds[kind]
+    args = {k: v for k, v in config.items() if k != "kind"}
+    accepted = sorted(known(cls))
+    unknown = sorted(set(args) - set(accepted))
+    if unknown:
+        raise PlantError(f"{where}.{unknown[0]}: unknown key for a {kind} {what} (known: "
+                         f"{', '.join(accepted)})")
+    return cls, args

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import ruckig
 
-from plantlab.plants.errors import PlantError
+from plantlab.plants.errors import PlantError, kind_and_arguments
 
 Reference = Callable[[float], np.ndarray]
 
@@ -180,18 +180,8 @@ KINDS: dict[str, type] = {cls.kind: cls for cls in (Constant, Steps, SmoothMoves
 
 def from_config(config: Any, where: str = "reference") -> Reference:
     """The reference a ``config()`` table describes (errors name the key path ``where``)."""
-    if not isinstance(config, dict):
-        raise PlantError(f"{where}: expected a table with a kind")
-    kind = config.get("kind")
-    if kind not in KINDS:
-        raise PlantError(f"{where}.kind: one of {', '.join(KINDS)}, got {kind!r}")
-    cls = KINDS[kind]
-    args = {k: v for k, v in config.items() if k != "kind"}
-    known = [p for p in inspect.signature(cls).parameters]
-    unknown = sorted(set(args) - set(known))
-    if unknown:
-        raise PlantError(f"{where}.{unknown[0]}: unknown key for a {kind} reference (known: "
-                         f"{', '.join(known)})")
+    cls, args = kind_and_arguments(config, KINDS, where, "reference",
+                                   lambda c: inspect.signature(c).parameters)
     try:
         return cls(**args)
     except (PlantError, TypeError, ValueError) as exc:

@@ -41,11 +41,6 @@ def positions_at(traj: Trajectory, times: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(times, t, qpos[:, j]) for j in range(qpos.shape[1])], axis=1)
 
 
-def frame_positions(traj: Trajectory, fps: float) -> np.ndarray:
-    """MuJoCo ``qpos`` at each video frame time over the trajectory (shape (F, nq))."""
-    return positions_at(traj, np.arange(0.0, traj.time[-1] + traj.dt, 1.0 / fps))
-
-
 def camera_id(plant: Plant, camera: str | None) -> int:
     """The id of ``camera`` (default: the plant's own) in the plant's model.
 
