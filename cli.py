@@ -1,5 +1,5 @@
 """The ``plantlab`` command line: simulate plants under controllers, identify NNARX models,
-run the studies' experiments, render videos and run the benchmarks.
+run the studies' experiments and sweeps, render videos and run the benchmarks.
 
 Exit codes: 0 on success; 2 on bad input (a :class:`plantlab.errors.PlantlabError`), with
 a one-line reason on stderr; 1 for anything else, which is a bug, with its traceback.
@@ -18,20 +18,21 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from plantlab import plants, scenarios
+from plantlab import plants, scenarios, sweeps
 from plantlab.controllers import controller_names
 from plantlab.errors import PlantlabError
 from plantlab.experiments.framework import run_experiment
 from plantlab.experiments.registry import experiment, experiment_names
-from plantlab.plants.metrics import constraint_violation_steps, tracking_summary
 from plantlab.plants.outputs import check_output_file, staged_output
+from plantlab.plants.parallel import BACKENDS
 from plantlab.plants.plotting import plot_response
 from plantlab.plants.registry import plant_class
-from plantlab.plants.trajectory import Trajectory, atomic_write, write_json
+from plantlab.plants.trajectory import Trajectory, write_json
 from plantlab.plants.video import write_comparison, write_video
 from plantlab.studies import pneumatic_servo
 
-SUITES = ("plants", "identification", "nngpc", "adp", "enmpc", "robust_mpc", "envs", "video")
+SUITES = ("plants", "identification", "nngpc", "adp", "enmpc", "robust_mpc", "envs", "video",
+          "robots", "sweeps")
 
 
 class UsageError(PlantlabError):
@@ -77,7 +78,7 @@ def parse_settings(items: list[str]) -> tuple[dict[str, Any], dict[str, Any]]:
 
 def cmd_list(args: argparse.Namespace) -> None:
     listing = {"plants": plants.plant_names(), "controllers": controller_names(),
-               "experiments": experiment_names()}
+               "experiments": experiment_names(), "sweeps": sweeps.shipped()}
     if args.json:
         print(json.dumps(listing))
         return
@@ -124,14 +125,11 @@ def cmd_simulate(args: argparse.Namespace) -> None:
     with staged_output(args.out) as tmp:
         traj, plant = scenarios.run(resolved, metadata={"seed": resolved["seed"],
                                                         "command": sys.argv[1:]})
-        traj.save(tmp / "trajectory.npz")
-        atomic_write(tmp / "scenario.toml", lambda f: f.write(scenarios.dumps(resolved).encode()))
+        scenarios.save(tmp, traj, resolved)
         plot_response(traj, tmp / "response.png")
         write_json(tmp / "metrics.json", {
-            "plant": plant.name, "controller": traj.metadata["controller"]["controller"],
-            "duration_s": traj.metadata["duration"], "seed": resolved["seed"],
-            **tracking_summary(traj),
-            "constraint_violation_steps": constraint_violation_steps(traj)})
+            **scenarios.summary(traj, plant), "duration_s": traj.metadata["duration"],
+            "seed": resolved["seed"]})
         if args.video:
             write_video(plant, traj, args.video, fps=args.fps, progress=True,
                         camera=args.camera)
@@ -201,6 +199,29 @@ def cmd_demo(args: argparse.Namespace) -> None:
     cmd_run(args)
     print(f"outputs in {args.out}: metrics.json, closed_loop.png (Fig. 3), training_data.png "
           "(Fig. 2), validation.png, hidden_sweep.png, model.npz, datasets, pneumatic.mp4")
+
+
+def cmd_sweep(args: argparse.Namespace) -> None:
+    sweep = sweeps.load(sweeps.find(args.config))
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    if args.address and args.backend != "ray":
+        raise UsageError("--address names a Ray cluster: use it with --backend ray")
+    if args.address and args.workers is not None:
+        raise UsageError("with --address the cluster's CPUs set the parallelism; drop "
+                         "--workers")
+    summary = sweeps.run_sweep(sweep, args.out, backend=args.backend, workers=args.workers,
+                               address=args.address, command=sys.argv[1:],
+                               retry_failed=args.retry_failed)
+    print(json.dumps(summary))
+
+
+def cmd_report(args: argparse.Namespace) -> None:
+    from plantlab import report
+
+    done = report.build(args.sources, args.out)
+    print(f"wrote {Path(args.out) / 'RESULTS.md'} and index.html: "
+          + "; ".join(done["sections"]))
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
@@ -307,6 +328,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/demo", help="output folder")
     p.add_argument("--quick", action="store_true", help="a small, fast subset")
     p.add_argument("--seed", type=int, default=0, help="seed of the experiment's randomness")
+
+    p = command("sweep", "run a sweep file (a base run and axes) into one results table; "
+                "reruns skip finished tasks", cmd_sweep)
+    p.add_argument("config", help="a sweep file (docs/sweeps.md) or a shipped sweep: "
+                                  + ", ".join(sweeps.shipped()))
+    p.add_argument("--out", required=True, help="output folder (results.parquet, rows/, runs/)")
+    p.add_argument("--backend", choices=BACKENDS, default="processes",
+                   help="processes on this machine, or Ray (pip install -e \".[ray]\")")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes or local Ray CPUs (default: every core)")
+    p.add_argument("--address", help="an existing Ray cluster (auto, ray://HEAD:10001)")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="also rerun the tasks whose row is an error")
+
+    p = command("report", "RESULTS.md and a static index.html regenerated from experiment "
+                "and sweep folders and benchmark JSON files", cmd_report)
+    p.add_argument("sources", nargs="+", metavar="SOURCE",
+                   help="experiment folders (metrics.json), sweep folders (sweep.json), "
+                        "plantlab bench --json files")
+    p.add_argument("--out", required=True, help="the site folder")
 
     p = command("bench", "speed benchmarks against peers (table or --json)", cmd_bench)
     p.add_argument("--quick", action="store_true", help="fewer repetitions")

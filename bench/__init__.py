@@ -1,7 +1,8 @@
 """Speed and scale benchmarks (tables and --json), each beside a peer.
 
 Suites: ``plants``, ``identification``, ``nngpc``, ``adp``, ``enmpc``, ``robust_mpc``,
-``envs`` and ``video``, one module each (:mod:`plantlab.bench.plants`, ...).
+``envs``, ``video``, ``robots`` and ``sweeps``, one module each
+(:mod:`plantlab.bench.plants`, ...).
 ``plantlab bench`` runs them all.
 """
 
@@ -13,7 +14,18 @@ import json
 def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
                plants: list[str] | None = None) -> list[dict]:
     """Run the named suites; print one table each (or all rows as one JSON list)."""
-    from plantlab.bench import adp, common, enmpc, envs, identification, nngpc, robust_mpc, video
+    from plantlab.bench import (
+        adp,
+        common,
+        enmpc,
+        envs,
+        identification,
+        nngpc,
+        robots,
+        robust_mpc,
+        sweeps,
+        video,
+    )
     from plantlab.bench import plants as plant_bench
 
     rows: list[dict] = []
@@ -32,6 +44,10 @@ def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
             part = envs.run(quick)
         elif suite == "video":
             part = video.run(quick)
+        elif suite == "robots":
+            part = robots.run(quick)
+        elif suite == "sweeps":
+            part = sweeps.run(quick)
         elif suite == "nngpc":
             table, loop_ms = nngpc.run(quick)
             part = nngpc.rows(table, loop_ms)

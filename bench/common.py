@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
+from collections.abc import Callable
 from typing import Any
+
+import mujoco
+import numpy as np
 
 
 def row(name: str, value: float, unit: str, peer: str, peer_value: float) -> dict[str, Any]:
@@ -37,3 +42,33 @@ def parser(doc: str, quick_help: str) -> argparse.ArgumentParser:
 def emit(rows: list[dict[str, Any]], as_json: bool) -> None:
     """Print the rows as a JSON list or as a table."""
     print(json.dumps(rows, indent=2) if as_json else format_table(rows))
+
+
+def best(fn: Callable[[], Any], repeats: int) -> float:
+    """Best wall time of ``repeats`` calls (s)."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def step_rows(name: str, plant: Any, samples: int, repeats: int) -> dict[str, Any]:
+    """The ``NAME/steps_per_s`` row: ``Plant.step`` at zero input against a bare
+    ``mj_step(nstep=substeps)`` loop on the same model (physics steps per second)."""
+    zero = np.zeros(plant.nu)
+
+    def wrapped() -> None:
+        plant.reset()
+        for _ in range(samples):
+            plant.step(zero)
+
+    def bare() -> None:
+        mujoco.mj_resetData(plant.model, plant.data)
+        for _ in range(samples):
+            mujoco.mj_step(plant.model, plant.data, nstep=plant.substeps)
+
+    steps = samples * plant.substeps
+    return row(f"{name}/steps_per_s", steps / best(wrapped, repeats), "steps/s",
+               "bare mj_step loop", steps / best(bare, repeats))

@@ -25,11 +25,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import mujoco
 import numpy as np
 
 from plantlab import plants
-from plantlab.bench.common import emit, row
+from plantlab.bench.common import best, emit, row, step_rows
 from plantlab.bench.common import parser as bench_parser
 from plantlab.controllers import make_controller
 from plantlab.plants.batch import closed_loop_batch, open_loop_batch
@@ -38,16 +37,6 @@ from plantlab.plants.video import render_rate
 from plantlab.studies import scenario
 
 RTF_TARGET = {"omni": 10.0}
-
-
-def _best(fn: Callable[[], Any], repeats: int) -> float:
-    """Best wall time of ``repeats`` calls (s)."""
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def _best_pair(one: Callable[[], Any], two: Callable[[], Any], repeats: int) -> tuple[float, float]:
@@ -75,25 +64,11 @@ def bench_plant(name: str, quick: bool) -> list[dict[str, Any]]:
     rows = []
 
     samples = max(1, int(round((0.5 if quick else 2.0) / plant.dt)))
-    u0 = np.zeros(plant.nu)
-
-    def wrapped() -> None:
-        plant.reset()
-        for _ in range(samples):
-            plant.step(u0)
-
-    def bare() -> None:
-        mujoco.mj_resetData(plant.model, plant.data)
-        for _ in range(samples):
-            mujoco.mj_step(plant.model, plant.data, nstep=plant.substeps)
-
-    substeps = samples * plant.substeps
-    rows.append(row(f"{name}/steps_per_s", substeps / _best(wrapped, repeats), "steps/s",
-                     "bare mj_step loop", substeps / _best(bare, repeats)))
+    rows.append(step_rows(name, plant, samples, repeats))
 
     plant, controller, task = baseline_setup(name)
     duration = 2.0 if quick else 10.0
-    wall = _best(lambda: task.run(plant, controller, duration=duration), repeats)
+    wall = best(lambda: task.run(plant, controller, duration=duration), repeats)
     rows.append(row(f"{name}/realtime_factor[{plant.baseline}]", duration / wall, "x",
                      "target", RTF_TARGET.get(name, 50.0)))
 

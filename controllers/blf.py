@@ -75,7 +75,8 @@ Barrier saturation
     ``k^2 - z^2`` is floored at ``BARRIER_FLOOR k^2`` (``1e-3``): outside the constraint
     (``|z| >= k``) the barrier terms and ``V`` stay finite (as at ``|z| = 0.9995 k``) and
     ``stats["bound_violated"]`` is 1.
-RBF network
+RBF network (the ``"full"`` layout; ``"per-joint"`` for robots of more joints, see
+:class:`BLFAdaptiveNN`)
     ``S_j(Z) = exp(-|Z - c_j|^2 / eta^2)``, centres the ``2^(4n)`` corners of
     ``{-1, 1}^(4n)`` (256 for two joints), ``eta = 2``: at ``Z = 0`` every node is
     ``e^-2``; each node's activation changes by a factor ``e^(4 Z_k / eta^2)`` per input,
@@ -306,7 +307,7 @@ class BLFModelBased(_BarrierController):
         mass = self.model.mass_matrix(e.q)
         jac = self.model.jacobian(e.q)
         f = np.zeros(jac.shape[0]) if self.force is None else np.asarray(self.force(t), float)
-        passive = jac.T @ f + self.model.bias(e.q, e.v)  # J'f + C q' + G
+        passive = jac.T @ f + self.model.bias(e.q, e.v)  # J'f + C q' + G (+ D q')
         inv_mass = np.linalg.inv(mass)
         p = pseudo_inverse_row(e.z2, self.pinv_eps)
         rest = (passive + mass @ e.alpha_rate - self.k2 * e.z2
@@ -319,6 +320,12 @@ class BLFModelBased(_BarrierController):
 
     def describe(self) -> dict[str, Any]:
         return self._describe(k2=self.k2, force=self.force is not None)
+
+
+#: RBF layouts of :class:`BLFAdaptiveNN`
+LAYOUTS = ("full", "per-joint")
+#: the largest input dimension whose hypercube corners are the default centres (4096 nodes)
+MAX_HYPERCUBE_DIM = 12
 
 
 def hypercube_centres(dim: int) -> np.ndarray:
@@ -345,7 +352,15 @@ class BLFAdaptiveNN(_BarrierController):
     ka, kb : array_like
         Error bounds on ``z1`` and ``z2``.
     centres : ndarray, optional
-        RBF centres, shape ``(nodes, 4n)`` (default: :func:`hypercube_centres`).
+        RBF centres, shape ``(nodes, 4n)`` for the ``"full"`` layout, ``(nodes, 4)`` for
+        ``"per-joint"`` (default: :func:`hypercube_centres` of that dimension).
+    layout : {"full", "per-joint"}
+        ``"full"`` (the study's): one network on the whole ``Z = [q, q', alpha, alpha']``,
+        every joint's output from the same ``S(Z)``; ``2^(4n)`` default nodes, so only for
+        ``n <= 3``. ``"per-joint"``: joint ``i`` has its own network on its local input
+        ``Z_i = [q_i, q_i', alpha_i, alpha_i']`` (16 default nodes each; the coupling between
+        joints is left to the robust terms, as in decentralised adaptive control):
+        ``16 n`` weights in all.
     width : float
         Gaussian width ``eta``.
     inertia : callable, optional
@@ -367,7 +382,8 @@ class BLFAdaptiveNN(_BarrierController):
     def __init__(self, dt: float, trajectory: JointTrajectory, k1: Any = (40.0, 1.0),
                  k2: Any = (5.0, 16.0), k3: Any = (70.0, 19.0), gamma: Any = (50.0, 100.0),
                  sigma: Any = 0.001, ka: Any = STUDY_KA, kb: Any = STUDY_KB,
-                 centres: np.ndarray | None = None, width: float = 2.0,
+                 centres: np.ndarray | None = None, layout: str = "full",
+                 width: float = 2.0,
                  inertia: Callable[[np.ndarray], np.ndarray] | None = None,
                  pinv_eps: float = PINV_EPS) -> None:
         super().__init__(dt, trajectory, k1, ka, kb, pinv_eps)
@@ -375,10 +391,17 @@ class BLFAdaptiveNN(_BarrierController):
         self.k3 = _diagonal(k3, self.n, "K3")
         self.gamma = _diagonal(gamma, self.n, "Gamma")
         self.sigma = _diagonal(sigma, self.n, "sigma", positive=False)
-        self.centres = hypercube_centres(4 * self.n) if centres is None else np.asarray(
+        if layout not in LAYOUTS:
+            raise ControllerError(f"layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
+        self.layout = layout
+        dim = 4 * self.n if layout == "full" else 4
+        if centres is None and dim > MAX_HYPERCUBE_DIM:
+            raise ControllerError(f"the full layout's 2^{dim} corner centres are too many for "
+                                  f"{self.n} joints: use layout='per-joint' or give centres")
+        self.centres = hypercube_centres(dim) if centres is None else np.asarray(
             centres, dtype=float)
-        if self.centres.ndim != 2 or self.centres.shape[1] != 4 * self.n:
-            raise ControllerError(f"centres must have shape (nodes, {4 * self.n})")
+        if self.centres.ndim != 2 or self.centres.shape[1] != dim:
+            raise ControllerError(f"centres must have shape (nodes, {dim})")
         if not np.all(np.isfinite(self.centres)):
             raise ControllerError("centres must be finite")
         if not (np.isfinite(width) and width > 0):
@@ -406,15 +429,30 @@ class BLFAdaptiveNN(_BarrierController):
         return self.state.reshape(self.centres.shape[0], self.n)
 
     def basis(self, z: np.ndarray) -> np.ndarray:
-        """``S(Z)``, shape ``(nodes,)``, for the network input ``Z = [q, q', alpha, alpha']``."""
-        return np.exp(-np.sum((z - self.centres) ** 2, axis=1) / self.width**2)
+        """``S(Z)`` for the network input ``Z = [q, q', alpha, alpha']`` (length ``4n``):
+        shape ``(nodes,)`` in the full layout (shared by the joints), ``(nodes, n)`` per
+        joint (column ``i`` from ``Z_i``)."""
+        if self.layout == "full":
+            return np.exp(-np.sum((z - self.centres) ** 2, axis=1) / self.width**2)
+        local = z.reshape(4, self.n).T  # row i: [q_i, q_i', alpha_i, alpha_i']
+        gaps = local[None, :, :] - self.centres[:, None, :]
+        return np.exp(-np.sum(gaps**2, axis=2) / self.width**2)
 
     def _network_input(self, e: BarrierErrors) -> np.ndarray:
         return np.concatenate([e.q, e.v, e.alpha, e.alpha_rate])
 
+    def _network_output(self, s: np.ndarray) -> np.ndarray:
+        """``W_i' S`` per joint."""
+        return self.weights.T @ s if s.ndim == 1 else np.sum(self.weights * s, axis=0)
+
+    @staticmethod
+    def _regressor(s: np.ndarray, z2: np.ndarray) -> np.ndarray:
+        """``S_i z2_i`` per joint (columns), shape ``(nodes, n)``."""
+        return np.outer(s, z2) if s.ndim == 1 else s * z2
+
     def _weight_law(self, s: np.ndarray, z2: np.ndarray) -> np.ndarray:
         """Eq. 17 for all joints: ``Gamma (S z2' - sigma |z2| W)``, shape ``(nodes, n)``."""
-        return self.gamma * (np.outer(s, z2) - self.sigma * np.abs(z2) * self.weights)
+        return self.gamma * (self._regressor(s, z2) - self.sigma * np.abs(z2) * self.weights)
 
     def derivative(self, t: float, y: np.ndarray, r: np.ndarray | None = None) -> np.ndarray:
         """Right-hand side of the weight dynamics at ``(t, y)``, flattened like :attr:`state`."""
@@ -426,14 +464,15 @@ class BLFAdaptiveNN(_BarrierController):
         x = self.gamma * self.sigma * np.abs(z2) * self.dt
         decay = np.exp(-x)
         gain = self.dt * np.where(x > 1e-12, -np.expm1(-x) / np.maximum(x, 1e-12), 1.0)
-        self.state = (decay * self.weights + gain * self.gamma * np.outer(s, z2)).reshape(-1)
+        self.state = (decay * self.weights
+                      + gain * self.gamma * self._regressor(s, z2)).reshape(-1)
 
     def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
         e = self.errors(t, y)
         s = self.basis(self._network_input(e))
         p = pseudo_inverse_row(e.z2, self.pinv_eps)
         barrier = (self.k1 * e.z1**2 + e.z1 * e.z2) / e.gap1 + self.k2 * e.z2**2 / e.gap2
-        rest = -p * float(np.sum(barrier)) - self.weights.T @ s - self.k3 * e.z2
+        rest = -p * float(np.sum(barrier)) - self._network_output(s) - self.k3 * e.z2
         if self._v_prev is None:  # no acceleration measured yet: the a term is zero
             a_free, inv_mass = e.alpha_rate, None
         else:
@@ -450,5 +489,6 @@ class BLFAdaptiveNN(_BarrierController):
 
     def describe(self) -> dict[str, Any]:
         return self._describe(k2=self.k2, k3=self.k3, gamma=self.gamma, sigma=self.sigma,
-                              nodes=self.centres.shape[0], width=self.width,
+                              nodes=self.centres.shape[0], layout=self.layout,
+                              width=self.width,
                               inertia=self.inertia is not None)

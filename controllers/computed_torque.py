@@ -10,6 +10,7 @@ NN controller of :mod:`controllers.robot_nn` uses too.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -121,16 +122,17 @@ class JointTracking(Controller):
         qdd = np.zeros(n) if self.acceleration is None else np.asarray(
             self.acceleration(t), float)
         e, ed = r[:n] - y[:n], r[n:] - y[n:]
-        self.stats["e_norm"] = float(np.linalg.norm(e))
-        self.stats["e_rate_norm"] = float(np.linalg.norm(ed))
+        self.stats["e_norm"] = math.sqrt(float(e @ e))
+        self.stats["e_rate_norm"] = math.sqrt(float(ed @ ed))
         return TrackingErrors(y[:n], y[n:], r[:n], r[n:], qdd, e, ed)
 
 
 class ComputedTorque(JointTracking):
     """Computed torque on the plant's rigid-body model (the ideal-model reference).
 
-    ``tau = M(q) (qd'' + Kd e' + Kp e) + C(q, q') q' + G(q) + J(q)' f(t)`` with
-    ``M, C q' + G, J`` from Pinocchio (:class:`plants.rigid_body.RigidBodyModel`) at
+    ``tau = M(q) (qd'' + Kd e' + Kp e) + C(q, q') q' + G(q) + D q' + J(q)' f(t)`` with
+    ``M, C q' + G, J`` from Pinocchio and ``D`` the model's viscous joint damping (zero
+    unless its file gives one) (:class:`plants.rigid_body.RigidBodyModel`) at
     the measured state. With an exact model the error obeys ``e'' + Kd e' + Kp e = 0``.
     The ``J' f`` term cancels a known interaction force (the plant applies ``-J' f``).
 

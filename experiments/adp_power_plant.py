@@ -154,6 +154,22 @@ def run(ctx: Context) -> Result:
                             "dt_adhdp": "P after 400 updates at 0.01 s"})
 
 
+def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
+    """The power plant's P for a report, entry by entry (paper mode only: a linear model):
+    CT HDP after the document's 40 updates against its printed P, and the exact CARE
+    solution against its printed one."""
+    rows = []
+    for label, ours, theirs in (("CT HDP P (60 s of updates)", "P_ct_hdp_60s",
+                                 "ct_hdp_after_40_updates"),
+                                ("CARE P", "P_care", "printed_care")):
+        mine, document = record["metrics"][ours], record["paper"][theirs]
+        for i, row in enumerate(document):
+            for j in range(i, len(row)):
+                rows.append({"quantity": f"{label}[{i + 1},{j + 1}]",
+                             "document": row[j], "paper": mine[i][j], "physics": None})
+    return rows
+
+
 EXPERIMENT = Experiment(
     name="adp-power-plant",
     summary="ADP (CT HDP / integral RL, DT ADHDP, Q-learning, Kleinman, H-inf Q-learning) "
@@ -162,5 +178,6 @@ EXPERIMENT = Experiment(
     mode="paper",
     settings={"ct_hdp_long_updates": 200},
     quick={"ct_hdp_long_updates": 120},
+    compare=compare,
 )
 

@@ -4,7 +4,8 @@
 ``metrics.json``::
 
     {"experiment": NAME, "mode": "paper+physics", "settings": {...}, "seed": N,
-     "quick": false, "versions": {...}, "command": "plantlab run NAME ...",
+     "quick": false, "versions": {...}, "commit": "<git sha>[+dirty]" or null,
+     "command": "plantlab run NAME ...",
      "metrics": {...}, "paper": {...}}
 
 ``settings`` are the experiment's declared defaults, with its ``quick`` overrides under
@@ -22,7 +23,7 @@ from typing import Any
 
 from plantlab.errors import PlantlabError
 from plantlab.plants.outputs import staged_output
-from plantlab.plants.trajectory import package_versions, write_json
+from plantlab.plants.trajectory import package_versions, source_commit, write_json
 
 
 class ExperimentError(PlantlabError):
@@ -56,6 +57,38 @@ class Context:
 
 
 @dataclasses.dataclass(frozen=True)
+class SweepCase:
+    """One run of an experiment's grid as a function of its parameters: what a sweep file
+    names as ``experiment = NAME, case = CASE`` and what the experiment's own grid runs.
+
+    Attributes
+    ----------
+    run : callable
+        ``run(params, out) -> metrics``: module level (it is sent to worker processes),
+        ``params`` every key of ``defaults`` (overridden by the sweep), ``out`` a folder
+        for the run's artefacts; the metrics are scalars or lists/dicts of them.
+    defaults : mapping
+        Every parameter with its default.
+    summary : str
+        One line for ``plantlab list``.
+    prepare : callable, optional
+        ``prepare(params, folder) -> params``: run once in the sweep's driver before any
+        task (with the defaults and the sweep's fixed parameters), for what every task
+        shares (an identified model written into ``folder``); returns parameters merged
+        into every task's.
+    summarise : callable, optional
+        ``summarise(rows) -> rows``: a sweep table's summary for reports (each row a dict
+        of scalars), e.g. a Monte-Carlo's distribution per controller.
+    """
+
+    run: Callable[[dict[str, Any], Path], dict[str, Any]]
+    defaults: Mapping[str, Any]
+    summary: str = ""
+    prepare: Callable[[dict[str, Any], Path], dict[str, Any]] | None = None
+    summarise: Callable[[list[dict[str, Any]]], list[dict[str, Any]]] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
 class Experiment:
     """A registered experiment.
 
@@ -73,6 +106,12 @@ class Experiment:
         Every setting with its default (the full run).
     quick : mapping
         Overrides for ``--quick`` (a small, fast subset).
+    cases : mapping
+        Named :class:`SweepCase` s: the experiment's runs as functions of parameters.
+    compare : callable, optional
+        ``compare(record) -> rows``: from a ``metrics.json`` record, the numbers a report
+        sets side by side, each ``{"quantity", "document", "paper", "physics"}`` (``None``
+        where there is none).
     """
 
     name: str
@@ -81,6 +120,8 @@ class Experiment:
     mode: str
     settings: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     quick: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    cases: Mapping[str, SweepCase] = dataclasses.field(default_factory=dict)
+    compare: Callable[[dict[str, Any]], list[dict[str, Any]]] | None = None
 
     def resolve(self, quick: bool = False, overrides: Mapping[str, Any] | None = None
                 ) -> dict[str, Any]:
@@ -134,6 +175,7 @@ def run_experiment(experiment: Experiment, out: str | Path, quick: bool = False,
     """Run ``experiment`` into ``out`` (staged: complete or untouched); return the record
     written as ``metrics.json`` (module docstring)."""
     settings = experiment.resolve(quick, overrides)
+    commit, versions = source_commit(), package_versions()  # the code that starts the run
     with staged_output(out) as tmp:
         result = experiment.run(Context(Path(tmp), seed, quick, settings, progress))
         record = {
@@ -142,7 +184,8 @@ def run_experiment(experiment: Experiment, out: str | Path, quick: bool = False,
             "settings": settings,
             "seed": seed,
             "quick": quick,
-            "versions": package_versions(),
+            "versions": versions,
+            "commit": commit,
             "command": shlex.join(["plantlab", *command]) if command else None,
             "metrics": result.metrics,
             "paper": result.paper,

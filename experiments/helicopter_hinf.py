@@ -6,20 +6,30 @@ deviations from the printed ones, measured). Paper mode runs on ``helicopter-nom
 hover model, RK4), physics mode on the MuJoCo helicopter (gimbal coupling, inertia about the
 pitch axis varying with roll), at the document's ``T_s = 0.02 s``: FL, H-inf GPMN-ENMPC with
 the printed ``P4`` and with the CLF of our FL design (CMA-ES), the GA 50 x 50 as the
-document's optimiser and the FL pole sweep (full run only). Outputs: ``metrics.json``,
-``response_paper_mode.png``, ``response_physics_mode.png`` and ``helicopter_hinf.mp4``.
+document's optimiser and the FL pole sweep (full run only; each pole is the case
+``fl_pole``, what the sweep ``helicopter-fl-poles`` runs, spread over ``workers``).
+Outputs: ``metrics.json``, ``response_paper_mode.png``, ``response_physics_mode.png`` and
+``helicopter_hinf.mp4``.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from plantlab import plants
 from plantlab.controllers.population import CMAESOptimiser, GeneticOptimiser
-from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.experiments.framework import (
+    Context,
+    Experiment,
+    ExperimentError,
+    Result,
+    SweepCase,
+)
 from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.parallel import run_in_order
 from plantlab.plants.progress import progress as progress_bar
 from plantlab.plants.trajectory import Trajectory
 from plantlab.plants.video import write_comparison
@@ -54,7 +64,7 @@ def run(ctx: Context) -> Result:
     """Paper and physics mode (``quick``: 3 s, no GA, no FL sweep, no video)."""
     duration, seed = ctx["duration"], ctx.seed
     budget = study.cma_budget(ctx["cma_ms"])
-    modes = {"paper_mode": "helicopter-nominal", "physics_mode": "helicopter"}
+    modes = {f"{mode}_mode": name for mode, name in MODES.items()}
     results: dict[str, dict[str, dict]] = {}
     ms: dict[str, list[float]] = {}
     jobs = [("fl", None, study.P4), ("hinf_enmpc", "cma_es", study.P4),
@@ -78,9 +88,6 @@ def run(ctx: Context) -> Result:
             if optimiser is not None:
                 ms.setdefault(optimiser, []).extend(res["opt_ms"])
             results[mode][label] = _summary(res)
-        for pole in ctx["fl_poles"]:
-            results[mode][f"fl_poles_-{pole:g}"] = _summary(
-                study.evaluate(plant, study.fl_controller(plant, pole), duration)[0])
         _plot({k: trajs[k] for k in ("fl", "hinf_enmpc", "hinf_enmpc_fl_clf")},
               study.inertia(plant), ctx.out / f"response_{mode}.png",
               f"helicopter, {mode.replace('_', ' ')}: FL (poles -{study.FL_POLE:g}) vs H-inf "
@@ -89,6 +96,11 @@ def run(ctx: Context) -> Result:
             write_comparison([(plant, trajs["fl"]), (plant, trajs["hinf_enmpc"])],
                              ctx.out / "helicopter_hinf.mp4", width=480, height=360,
                              labels=("FL", "H-inf GPMN-ENMPC"), progress=ctx.progress)
+    poles = [{"pole": pole, "mode": mode.removesuffix("_mode"), "duration": duration}
+             for mode in modes for pole in ctx["fl_poles"]]
+    swept = run_in_order(fl_pole_case, poles, ctx["workers"], ctx.progress, "FL poles")
+    for params, value in zip(poles, swept, strict=True):
+        results[f"{params['mode']}_mode"][f"fl_poles_-{params['pole']:g}"] = value
     rows = [{"case": key, **{mode: {label: r[key] for label, r in results[mode].items()}
                              for mode in modes}}
             for key in ("index", "max_position_error_m", "rms_position_error_m",
@@ -107,6 +119,52 @@ def run(ctx: Context) -> Result:
     return Result(metrics, paper)
 
 
+def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
+    """The eq. 55 index of every controller in paper and physics mode, beside the
+    document's (FL and H-inf GPMN-ENMPC), and the position errors (no document value)."""
+    document = record["paper"]["index"]
+    rows = []
+    for row in record["metrics"]["table"]:
+        for label in row["paper_mode"]:
+            rows.append({"quantity": f"{row['case']}, {label}",
+                         "document": document.get(label) if row["case"] == "index" else None,
+                         "paper": row["paper_mode"][label],
+                         "physics": row["physics_mode"].get(label)})
+    return rows
+
+
+def fl_pole_case(params: dict[str, Any], out: Path | None = None) -> dict[str, Any]:
+    """Feedback linearisation with every closed-loop pole at ``-pole`` (1/s) on the study's
+    disturbed scenario, ``mode`` paper (the hover model) or physics (MuJoCo): the eq. 55
+    index and the position errors."""
+    if params["mode"] not in MODES:
+        raise ExperimentError(f"mode: one of {', '.join(MODES)}, got {params['mode']!r}")
+    pole = float(params["pole"])
+    if not (np.isfinite(pole) and pole > 0):
+        raise ExperimentError(f"pole: a rate > 0 (1/s), got {params['pole']!r}")
+    plant = plants.make(MODES[params["mode"]])
+    result, _ = study.evaluate(plant, study.fl_controller(plant, pole),
+                               float(params["duration"]))
+    return _summary(result)
+
+
+def pole_summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The FL pole sweep as docs/clf-nmpc.md shows it: per pole, the eq. 55 index in
+    paper and physics mode and whether the torque limit was reached."""
+    out = []
+    for pole in sorted({r["pole"] for r in rows}):
+        mine = {r["mode"]: r for r in rows if r["pole"] == pole and r.get("status") == "ok"}
+        out.append({"poles": f"-{pole:g}",
+                    **{f"{mode} index": mine[mode]["index"] if mode in mine else None
+                       for mode in MODES},
+                    "saturated samples (physics)": (mine["physics"]["saturated_samples"]
+                                                    if "physics" in mine else None)})
+    return out
+
+
+MODES = {"paper": "helicopter-nominal", "physics": "helicopter"}
+"""The plant of each mode."""
+
 EXPERIMENT = Experiment(
     name="helicopter-hinf",
     summary="H-inf GPMN-ENMPC vs feedback linearisation on the disturbed planar helicopter "
@@ -114,6 +172,11 @@ EXPERIMENT = Experiment(
     run=run,
     mode="paper+physics",
     settings={"duration": study.T_FINAL, "cma_ms": None, "ga": True,
-              "fl_poles": study.FL_POLES, "video": True},
+              "fl_poles": study.FL_POLES, "video": True, "workers": None},
     quick={"duration": 3.0, "ga": False, "fl_poles": (), "video": False},
+    cases={"fl_pole": SweepCase(fl_pole_case, {"pole": study.FL_POLE, "mode": "physics",
+                                               "duration": study.T_FINAL},
+                                "feedback linearisation with poles at -pole: eq. 55 index",
+                                summarise=pole_summary)},
+    compare=compare,
 )

@@ -90,11 +90,17 @@ from typing import Any
 import numpy as np
 
 from plantlab.controllers.population import Budget
-from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.experiments.framework import (
+    Context,
+    Experiment,
+    ExperimentError,
+    Result,
+    SweepCase,
+)
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.metrics import stat_percentiles
 from plantlab.plants.omni import OmniRobot
-from plantlab.plants.progress import progress as progress_bar
+from plantlab.plants.parallel import run_in_order
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory
 from plantlab.plants.video import write_comparison
@@ -175,18 +181,34 @@ def plot_paths(paths: dict[str, dict[str, list[np.ndarray]]], path: Path) -> Pat
 
 
 # ------------------------------------------------------------------------------ run
-def _paper(cases: tuple, seed: int, budget: Budget, progress: bool
+def _paper_task(job: tuple[np.ndarray, int, Budget]) -> tuple[dict[str, Trajectory],
+                                                               dict[str, float]]:
+    """:func:`paper_case` in a worker: the runs and the policies' counters."""
+    runs, policies = paper_case(*job)
+    return runs, {"fl_max_norm": policies["fl"].max_norm,
+                  "empty_events": policies["enmpc"].problem.empty_events}
+
+
+def _physics_task(job: tuple[np.ndarray, float, int, Budget, float]
+                  ) -> dict[str, tuple[Trajectory, dict[str, Any]]]:
+    """:func:`physics_case` on a fresh :class:`OmniRobot` in a worker."""
+    return physics_case(OmniRobot(), *job)
+
+
+def _paper(cases: tuple, seed: int, budget: Budget, ctx: Context
            ) -> tuple[list[dict[str, Any]], dict[str, Any], list[dict[str, Trajectory]]]:
     """Paper-mode costs per case, the summary metrics and the runs."""
+    done = run_in_order(_paper_task, [(np.array(x0, float), seed, budget)
+                                      for x0, _, _ in cases],
+                        ctx["workers"], ctx.progress, "omni paper mode")
     costs, all_runs, converged = [], [], {}
     max_norm, fl_norm, infeasible = 0.0, 0.0, 0
-    for x0, _, _ in progress_bar(cases, enabled=progress, desc="omni paper mode", unit="case"):
-        runs, policies = paper_case(np.array(x0, float), seed, budget)
+    for (x0, _, _), (runs, counters) in zip(cases, done, strict=True):
         all_runs.append(runs)
         costs.append({name: study.cost(r) for name, r in runs.items()})
-        fl_norm = max(fl_norm, policies["fl"].max_norm)
+        fl_norm = max(fl_norm, counters["fl_max_norm"])
         max_norm = max(max_norm, float(np.max(np.linalg.norm(runs["enmpc"].u_applied, axis=1))))
-        infeasible += policies["enmpc"].problem.empty_events
+        infeasible += counters["empty_events"]
         converged[str(list(x0))] = {
             **{name: bool(np.linalg.norm(r.final_state) < study.PAPER_TOL)
                for name, r in runs.items()},
@@ -198,18 +220,42 @@ def _paper(cases: tuple, seed: int, budget: Budget, progress: bool
     return costs, metrics, all_runs
 
 
-def _physics(plant: OmniRobot, cases: tuple, u_bound: float, seed: int, budget: Budget,
-             duration: float, progress: bool
+def _physics(cases: tuple, u_bound: float, seed: int, budget: Budget, duration: float,
+             ctx: Context
              ) -> tuple[list[dict[str, Any]], dict[str, float], list[dict[str, Trajectory]]]:
     """Physics-mode diagnostics per case, the optimiser timing and the trajectories."""
-    diagnostics, all_trajs = [], []
-    for x0, _, _ in progress_bar(cases, enabled=progress, desc="omni physics mode",
-                                 unit="case"):
-        sim = physics_case(plant, np.array(x0, float), u_bound, seed, budget, duration)
-        all_trajs.append({name: traj for name, (traj, _) in sim.items()})
-        diagnostics.append({name: diag for name, (_, diag) in sim.items()})
+    sims = run_in_order(_physics_task, [(np.array(x0, float), u_bound, seed, budget, duration)
+                                        for x0, _, _ in cases],
+                        ctx["workers"], ctx.progress, "omni physics mode")
+    all_trajs = [{name: traj for name, (traj, _) in sim.items()} for sim in sims]
+    diagnostics = [{name: diag for name, (_, diag) in sim.items()} for sim in sims]
+    if not all_trajs:
+        return diagnostics, {"physics_median": float("nan"), "physics_p99": float("nan")}, []
     ms = stat_percentiles([t["enmpc"] for t in all_trajs], "opt_ms")
     return diagnostics, {"physics_median": ms["median"], "physics_p99": ms["p99"]}, all_trajs
+
+
+def table4_case(params: dict[str, Any], out: Path | None = None) -> dict[str, Any]:
+    """One initial state of Table 4 (``state``: its row, 0-9) in ``mode`` paper (the
+    study's model, every controller, to convergence) or physics (MuJoCo, FL and ENMPC,
+    ``physics_duration`` s): each controller's cost beside the document's."""
+    if not isinstance(params["state"], int) or params["state"] not in range(len(study.TABLE4)):
+        raise ExperimentError(f"state: a row of Table 4 (0-{len(study.TABLE4) - 1}), "
+                              f"got {params['state']!r}")
+    x0, doc_fl, doc_enmpc = study.TABLE4[params["state"]]
+    seed = int(params["seed"])
+    budget = study.cma_budget(float(params["cma_ms"]) or None, int(params["cma_generations"]))
+    if params["mode"] == "paper":
+        runs, _ = paper_case(np.array(x0, float), seed, budget)
+        costs = {name: study.cost(r) for name, r in runs.items()}
+    elif params["mode"] == "physics":
+        plant = OmniRobot()
+        sim = physics_case(plant, np.array(x0, float), plant.traction_limit(), seed, budget,
+                           float(params["physics_duration"]))
+        costs = {name: d["cost"] for name, (_, d) in sim.items()}
+    else:
+        raise ExperimentError(f"mode: paper or physics, got {params['mode']!r}")
+    return {"x0": list(x0), "document": {"fl": doc_fl, "enmpc": doc_enmpc}, "cost": costs}
 
 
 def _count_below(rows: list[dict[str, Any]], mode: str, other: str, name: str) -> int:
@@ -225,9 +271,9 @@ def run(ctx: Context) -> Result:
     budget = study.cma_budget(ctx["cma_ms"], ctx["cma_generations"])
     plant = OmniRobot()
     u_bound = plant.traction_limit()
-    costs, paper_metrics, paper_runs = _paper(cases, seed, budget, ctx.progress)
-    diagnostics, physics_ms, physics_trajs = _physics(plant, physics_cases, u_bound, seed,
-                                                      budget, duration, ctx.progress)
+    costs, paper_metrics, paper_runs = _paper(cases, seed, budget, ctx)
+    diagnostics, physics_ms, physics_trajs = _physics(physics_cases, u_bound, seed, budget,
+                                                      duration, ctx)
     rows = [{"case": list(x0), "document": {"fl": doc_fl, "enmpc": doc_enmpc},
              "paper_mode": cost,
              "physics_mode": ({name: d["cost"] for name, d in diagnostics[i].items()}
@@ -283,6 +329,19 @@ def _figures(ctx: Context, plant: OmniRobot, x0: tuple,
                          progress=ctx.progress)
 
 
+def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
+    """Table 4 for a report: each state's FL and GPMN-ENMPC cost in paper and physics mode
+    beside the document's."""
+    rows = []
+    for row in record["metrics"]["table4"]:
+        for name, label in (("fl", "FL"), ("enmpc", "GPMN-ENMPC")):
+            rows.append({"quantity": f"Table 4 cost, x0 = {tuple(row['case'])}, {label}",
+                         "document": row["document"][name],
+                         "paper": (row["paper_mode"] or {}).get(name),
+                         "physics": (row["physics_mode"] or {}).get(name)})
+    return rows
+
+
 EXPERIMENT = Experiment(
     name="omni-enmpc",
     summary="GPMN-ENMPC vs feedback linearisation on the omni robot: Table 4 in paper and "
@@ -291,7 +350,13 @@ EXPERIMENT = Experiment(
     mode="paper+physics",
     settings={"paper_states": len(study.TABLE4), "physics_states": len(study.TABLE4),
               "physics_duration": study.T_FINAL, "cma_generations": study.CMA_GENERATIONS,
-              "cma_ms": None, "probe_ball20": True, "video": True},
+              "cma_ms": None, "probe_ball20": True, "video": True, "workers": None},
     quick={"paper_states": 2, "physics_states": 1, "physics_duration": 5.0,
            "cma_generations": 4, "probe_ball20": False, "video": False},
+    cases={"table4": SweepCase(table4_case, {"state": 0, "mode": "paper", "seed": 0,
+                                             "cma_generations": study.CMA_GENERATIONS,
+                                             "cma_ms": 0.0,
+                                             "physics_duration": study.T_FINAL},
+                               "one initial state of Table 4 in one mode: the costs")},
+    compare=compare,
 )

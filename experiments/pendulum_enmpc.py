@@ -18,7 +18,9 @@ physics
     travel, the force peak and any saturation (1000 N) are reported.
 
 Each mode is one :func:`plantlab.plants.rollout.rollout` with a different plant
-(:mod:`plantlab.studies.pendulum_enmpc`).
+(:mod:`plantlab.studies.pendulum_enmpc`); the runs are spread over ``workers`` processes
+(:func:`plantlab.plants.parallel.run_tasks`). A cell of Table 1 is the case ``table1``,
+what the sweep ``pendulum-table1`` runs.
 
 Tables: 1, ``T x k x x0`` with our CMA-ES (by default the number of generations that
 4.8 ms per optimisation bought on the idle development machine, reproducible; the setting
@@ -48,10 +50,16 @@ from typing import Any
 
 import numpy as np
 
-from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.experiments.framework import (
+    Context,
+    Experiment,
+    ExperimentError,
+    Result,
+    SweepCase,
+)
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.metrics import stat_percentiles
-from plantlab.plants.progress import progress as progress_bar
+from plantlab.plants.parallel import run_in_order
 from plantlab.plants.trajectory import Trajectory
 from plantlab.plants.video import write_video
 from plantlab.studies import pendulum_enmpc as study
@@ -188,11 +196,11 @@ def _tables(runs: dict[tuple[Case, str], Trajectory], quick: bool) -> dict[str, 
 def run(ctx: Context) -> Result:
     """Tables 1-3 in paper, Euler-plant and physics mode, Fig. 7 and a video."""
     quick, duration = ctx.quick, ctx["duration"]
-    runs = {}
-    bar = progress_bar(_jobs(quick), enabled=ctx.progress, desc="pendulum-enmpc", unit="run")
-    for case, mode in bar:
-        bar.set_postfix_str(f"{mode}: {case.label()}")
-        runs[case, mode] = study.simulate(case, mode, ctx.seed, duration, ctx["cma_ms"])
+    jobs = _jobs(quick)
+    trajs = run_in_order(_simulate, [(c, m, ctx.seed, duration, ctx["cma_ms"])
+                                     for c, m in jobs], ctx["workers"], ctx.progress,
+                         "pendulum-enmpc")
+    runs = dict(zip(jobs, trajs, strict=True))
     figs = _fig7_cases(quick)
     plot_fig7(runs, figs, ctx.out / "fig7.png")
     shown = runs[figs[-1], "physics"]
@@ -214,12 +222,55 @@ def run(ctx: Context) -> Result:
     return Result(metrics, paper)
 
 
+def _simulate(job: tuple[Case, str, int, float, float | None]) -> Trajectory:
+    return study.simulate(*job)
+
+
+def table1_case(params: dict[str, Any], out: Path | None = None) -> dict[str, Any]:
+    """One cell of Table 1: GPMN-ENMPC with horizon ``T`` (s), guide order ``k``, from
+    ``X0[x0]`` (0: (-1, 2), 1: (0.5, -1)), optimiser ``cma_es`` or ``ga_50x50``, in
+    ``mode`` (paper, euler_plant or physics), for ``duration`` s: ``J`` and the ms per
+    optimisation (``cma_ms`` > 0: a real-time CMA-ES budget; 0: the evaluation budget)."""
+    if params["optimiser"] not in ("cma_es", "ga_50x50"):
+        raise ExperimentError(f"optimiser: cma_es or ga_50x50, got {params['optimiser']!r}")
+    if params["mode"] not in study.MODES:
+        raise ExperimentError(f"mode: one of {', '.join(study.MODES)}, got {params['mode']!r}")
+    if not isinstance(params["x0"], int) or params["x0"] not in range(len(study.X0)):
+        raise ExperimentError(f"x0: an index of {study.X0}, got {params['x0']!r}")
+    case = Case(float(params["T"]), study.X0[params["x0"]], int(params["k"]),
+                "cma_es" if params["optimiser"] == "cma_es" else "ga")
+    traj = study.simulate(case, params["mode"], int(params["seed"]), float(params["duration"]),
+                          float(params["cma_ms"]) or None)
+    return {"document": study.TABLE1.get((case.T, params["x0"], case.order)),
+            **_summary(traj)}
+
+
+def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
+    """Table 1 for a report: each cell's ``J`` by the document's GA and by our CMA-ES in
+    paper and physics mode, beside the document's (a GA's)."""
+    rows = []
+    for row in record["metrics"]["table1"]:
+        case = row["case"]
+        where = f"Table 1 J, T = {case['T']:g} s, x0 = {tuple(case['x0'])}, k = {case['k']}"
+        for optimiser, label in (("ga_50x50", "GA 50 x 50"), ("cma_es", "CMA-ES")):
+            rows.append({"quantity": f"{where} ({label})", "document": row["document"],
+                         "paper": (row["paper_mode"] or {}).get(optimiser),
+                         "physics": (row["physics_mode"] or {}).get(optimiser)})
+    return rows
+
+
 EXPERIMENT = Experiment(
     name="pendulum-enmpc",
     summary="GPMN-ENMPC on the inverted pendulum: Tables 1-3 (paper, Euler-plant and physics "
             "mode), Fig. 7, MP4",
     run=run,
     mode="paper+euler_plant+physics",
-    settings={"duration": 20.0, "pmn_horizons": (10.0, 20.0), "cma_ms": None, "video": True},
+    settings={"duration": 20.0, "pmn_horizons": (10.0, 20.0), "cma_ms": None, "video": True,
+              "workers": None},
     quick={"duration": 5.0, "pmn_horizons": (10.0,)},
+    cases={"table1": SweepCase(table1_case, {"T": 0.8, "x0": 0, "k": 1, "optimiser": "cma_es",
+                                             "mode": "paper", "duration": 20.0, "seed": 0,
+                                             "cma_ms": 0.0},
+                               "one cell of Table 1 in one mode: J, ms per optimisation")},
+    compare=compare,
 )

@@ -9,7 +9,10 @@
    tuning, BFGS + soft line search, input limits inside the optimisation) through steps
    of increasing amplitude up to nearly the full stroke (the study's Fig. 3); the same
    with the study's clipping and with the reference previewed.
-3. Write ``metrics.json`` (ours beside the document's qualitative result), the figures
+3. With ``monte_carlo = N``: N draws of load mass, supply pressure and valve gain, NNGPC
+   (the nominal model) and the PID on each (the case ``monte_carlo``, also the sweep
+   ``pneumatic-monte-carlo``), over ``workers`` processes: RMSE distribution, failure rate.
+4. Write ``metrics.json`` (ours beside the document's qualitative result), the figures
    (training data like Fig. 2, closed loop like Fig. 3, validation), ``trajectory.npz``,
    and ``pneumatic.mp4`` (NNGPC beside the plant's PID baseline, which also runs the steps).
 """
@@ -17,17 +20,26 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from plantlab import plants
 from plantlab.controllers.nngpc import NNGPC
 from plantlab.controllers.registry import make_controller
-from plantlab.experiments.framework import Context, Experiment, Result
-from plantlab.identification.nnarx import Lags
-from plantlab.identification.pipeline import identify
+from plantlab.experiments.framework import (
+    Context,
+    Experiment,
+    ExperimentError,
+    Result,
+    SweepCase,
+)
+from plantlab.identification.nnarx import Lags, NNARXModel
+from plantlab.identification.pipeline import collect_and_fit, identify
+from plantlab.plants.errors import PlantError
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.metrics import rms, stat_percentiles, tracking_error
+from plantlab.plants.parallel import run_in_order
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory
 from plantlab.plants.video import write_comparison
@@ -121,8 +133,115 @@ def run(ctx: Context) -> Result:
         "identification": ident.metrics,
         "controller": controller.describe(),
     }
+    if ctx["monte_carlo"]:
+        metrics["monte_carlo"] = monte_carlo(ctx, ctx.out / "model.npz")
     return Result(metrics, study.PAPER)
 
+
+FAIL_RMSE_M = 0.15
+"""A Monte-Carlo run fails when it diverges or its tracking RMSE exceeds this (m): twice
+the nominal NNGPC's 0.074 m, whose error is mostly the valve's slew on the big steps."""
+CONTROLLERS = ("nngpc", "pid")
+
+
+def identify_once(params: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """The Monte-Carlo sweep's preparation: unless ``params["model"]`` names a model, the
+    NNARX model identified on the nominal plant with the study's settings and
+    ``identification_seed``, written into ``folder`` (reused by a resumed sweep)."""
+    if params["model"]:
+        return {}
+    path = folder / (f"nnarx_seed{int(params['identification_seed'])}_s{study.SAMPLES}"
+                     f"_h{study.HIDDEN}_r{study.RESTARTS}.npz")
+    if not path.is_file():
+        ident = collect_and_fit("pneumatic", study.SAMPLES, study.HIDDEN, study.LAGS,
+                                study.RESTARTS, int(params["identification_seed"]))
+        folder.mkdir(parents=True, exist_ok=True)
+        ident.model.save(path)
+    return {"model": str(path)}
+
+
+def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per controller: runs, failure rate, the tracking RMSE's median, 90th percentile and
+    maximum and the largest overshoot's median and maximum, over the runs that did not
+    diverge (a task that raised counts as failed)."""
+    out = []
+    for c in CONTROLLERS:
+        mine = [r for r in rows if r.get("controller") == c]
+        rmse = [r["tracking_rmse"] for r in mine if r.get("tracking_rmse") is not None]
+        failed = sum(r.get("status") != "ok" or bool(r.get("failed")) for r in mine)
+        over = [r["max_overshoot_pct"] for r in mine if r.get("max_overshoot_pct") is not None]
+        out.append({"controller": c, "runs": len(mine),
+                    "failure_rate": failed / len(mine) if mine else None,
+                    "rmse_median_m": float(np.median(rmse)) if rmse else None,
+                    "rmse_p90_m": float(np.percentile(rmse, 90)) if rmse else None,
+                    "rmse_max_m": max(rmse, default=None),
+                    "overshoot_median_pct": float(np.median(over)) if over else None,
+                    "overshoot_max_pct": max(over, default=None)})
+    return out
+
+
+def monte_carlo_case(params: dict[str, Any], out: Path | None = None) -> dict[str, Any]:
+    """NNGPC (the nominal plant's NNARX model) or the plant's PID on a pneumatic servo
+    with ``load_mass`` (kg), ``supply_pressure`` (Pa) and ``valve_area_per_volt`` (m^2/V)
+    changed, through the first ``levels`` steps of the study's sequence: the tracking
+    RMSE (m), the largest overshoot (%) and whether it failed (:data:`FAIL_RMSE_M`)."""
+    if params["controller"] not in CONTROLLERS:
+        raise ExperimentError(f"controller: one of {', '.join(CONTROLLERS)}, "
+                              f"got {params['controller']!r}")
+    if params["controller"] == "nngpc" and not params["model"]:
+        raise ExperimentError("nngpc needs model = a model.npz (a sweep identifies one)")
+    plant = plants.make("pneumatic", load_mass=float(params["load_mass"]),
+                        supply_pressure=float(params["supply_pressure"]),
+                        valve_area_per_volt=float(params["valve_area_per_volt"]))
+    levels = study.LEVELS[:int(params["levels"])]
+    reference = study.step_reference(levels)
+    controller = (NNGPC(NNARXModel.load(params["model"]), plant.dt)
+                  if params["controller"] == "nngpc"
+                  else make_controller("baseline", plant, reference))
+    try:
+        traj = rollout(plant, controller, reference, len(levels) * study.HOLD_S)
+    except PlantError as exc:
+        return {"failed": True, "diverged": str(exc)}
+    rmse = _rmse(traj)
+    overshoot = max(study.step_overshoots(traj, levels, study.HOLD_S))
+    return {"tracking_rmse": rmse, "max_overshoot_pct": overshoot,
+            "failed": bool(rmse > FAIL_RMSE_M)}
+
+
+MONTE_CARLO = SweepCase(
+    monte_carlo_case,
+    {"controller": "nngpc", "load_mass": 10.0, "supply_pressure": 6.0e5,
+     "valve_area_per_volt": 2.0e-7, "levels": len(study.LEVELS), "model": "",
+     "identification_seed": 0},
+    "NNGPC or PID on a perturbed pneumatic servo: tracking RMSE, overshoot, failure",
+    prepare=identify_once, summarise=summarise)
+
+
+def monte_carlo(ctx: Context, model_path: Path) -> dict[str, Any]:
+    """``ctx["monte_carlo"]`` draws of load mass (5-20 kg), supply pressure (4-7 bar) and
+    valve gain (+/-30 %), both controllers on each (the sweep ``pneumatic-monte-carlo``
+    is the same study, resumable and on a cluster): the RMSE distribution and failure
+    rate per controller."""
+    rng = np.random.default_rng([ctx.seed, 1])
+    draws = [{"load_mass": float(rng.uniform(*MC_RANGES["load_mass"])),
+              "supply_pressure": float(rng.uniform(*MC_RANGES["supply_pressure"])),
+              "valve_area_per_volt": float(rng.uniform(*MC_RANGES["valve_area_per_volt"]))}
+             for _ in range(ctx["monte_carlo"])]
+    grid = [{**MONTE_CARLO.defaults, **draw, "controller": c, "model": str(model_path),
+             "levels": ctx["levels"]} for draw in draws for c in CONTROLLERS]
+    results = run_in_order(monte_carlo_case, grid, ctx["workers"], ctx.progress,
+                           "monte carlo")
+    rows = [{**g, **r, "status": "ok"} for g, r in zip(grid, results, strict=True)]
+    return {"draws": draws, "ranges": MC_RANGES,
+            **{r["controller"]: r for r in summarise(rows)},
+            "runs": [{k: row.get(k) for k in ("controller", "tracking_rmse",
+                                              "max_overshoot_pct", "failed")}
+                     for row in rows]}
+
+
+MC_RANGES = {"load_mass": (5.0, 20.0), "supply_pressure": (4.0e5, 7.0e5),
+             "valve_area_per_volt": (1.4e-7, 2.6e-7)}
+"""Ranges (uniform) of the Monte-Carlo draws: kg, Pa, m^2/V."""
 
 EXPERIMENT = Experiment(
     name="pneumatic-nngpc",
@@ -131,6 +250,7 @@ EXPERIMENT = Experiment(
     mode="physics",
     settings={"samples": study.SAMPLES, "hidden": study.HIDDEN,
               "lags": study.LAGS.as_tuple(), "restarts": study.RESTARTS, "sweep": study.SWEEP,
-              "levels": len(study.LEVELS), "video": True},
+              "levels": len(study.LEVELS), "video": True, "monte_carlo": 0, "workers": None},
     quick={"samples": 600, "restarts": 1, "sweep": (), "levels": 6},
+    cases={"monte_carlo": MONTE_CARLO},
 )

@@ -6,20 +6,29 @@ The task, constraints, bounds and interaction force are the study's
 closed-form equations, RK4); physics mode the MuJoCo arm; both at the 1 ms control sample.
 ``robustness`` adds, in physics mode, +30 % payload on link 2, viscous joint friction,
 measurement noise and an unmodelled force pulse, one at a time; the controllers keep their
-nominal model.
+nominal model. Each of those runs is the case ``robustness`` (:data:`ROBUSTNESS_CASE`,
+what the sweep ``rehab-robustness`` runs), spread over ``workers`` processes.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from plantlab import plants
-from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.experiments.framework import (
+    Context,
+    Experiment,
+    ExperimentError,
+    Result,
+    SweepCase,
+)
 from plantlab.plants.base import Plant
 from plantlab.plants.errors import PlantError
 from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.parallel import run_in_order
 from plantlab.plants.progress import progress as progress_bar
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory, write_json
@@ -31,15 +40,16 @@ LABELS = {"mb": "BLF model-based", "nn": "BLF adaptive NN", "pd": "joint PD"}
 
 
 def simulate(plant: Plant, model_plant: Plant, seed: int, duration: float,
-             pulse: tuple[float, float] = (0.0, 0.0), progress: bool = False
-             ) -> dict[str, Trajectory | str]:
-    """Every controller on ``plant`` (fresh controllers, the force realisation of
-    ``seed``; the model-based laws know it without the ``pulse``)."""
+             pulse: tuple[float, float] = (0.0, 0.0), progress: bool = False,
+             only: str | None = None) -> dict[str, Trajectory | str]:
+    """Every controller (or ``only`` that one) on ``plant`` (fresh controllers, the force
+    realisation of ``seed``; the model-based laws know it without the ``pulse``)."""
     out: dict[str, Trajectory | str] = {}
     dt = study.SAMPLING["dt"]
     force = study.interaction_force(dt, seed, pulse)
-    items = study.make_controllers(model_plant, study.interaction_force(dt, seed)).items()
-    for name, controller in progress_bar(list(items), enabled=progress, desc=plant.name,
+    items = [(name, c) for name, c in study.make_controllers(
+        model_plant, study.interaction_force(dt, seed)).items() if only in (None, name)]
+    for name, controller in progress_bar(items, enabled=progress, desc=plant.name,
                                          unit="controller"):
         try:
             out[name] = rollout(plant, controller, study.TASK, duration, study.X0,
@@ -117,15 +127,96 @@ def run(ctx: Context) -> Result:
                                              "MB, physics mode (MuJoCo)"),
                          progress=ctx.progress)
     if ctx["robustness"]:
-        metrics["robustness"] = {}
-        for case, (params, options, pulse) in study.ROBUSTNESS.items():
-            plant = plants.make("arm", seed=ctx.seed, **study.SAMPLING, **params, **options)
-            runs = simulate(plant, model_plant, ctx.seed, duration, pulse,
-                            progress=ctx.progress)
-            metrics["robustness"][case] = {c: study.case_metrics(traj)
-                                           for c, traj in runs.items()}
+        grid = [{**ROBUSTNESS_CASE.defaults, "fault": fault, "controller": c,
+                 "seed": ctx.seed, "duration": duration}
+                for fault in study.ROBUSTNESS for c in study.CONTROLLER_NAMES]
+        metrics["robustness"] = {fault: {} for fault in study.ROBUSTNESS}
+        values = run_in_order(robustness_case, grid, ctx["workers"], ctx.progress,
+                              "robustness")
+        for params, value in zip(grid, values, strict=True):
+            metrics["robustness"][params["fault"]][params["controller"]] = value
         write_json(ctx.out / "robustness.json", metrics["robustness"])
     return Result(metrics, study.PAPER)
+
+
+def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
+    """Paper against physics mode for a report: each controller's largest ``|z1|`` per
+    joint against its bound ``ka`` (the document states a finding, not numbers)."""
+    rows = []
+    paper, physics = record["metrics"]["paper"], record["metrics"]["physics"]
+    for name in paper:
+        for j, bound in enumerate(study.KA):
+            rows.append({"quantity": f"{name}: max |z1{j + 1}| (rad; ka = {bound:g})",
+                         "document": None,
+                         "paper": _joint(paper[name], "max_abs_z1", j),
+                         "physics": _joint(physics.get(name, {}), "max_abs_z1", j)})
+    return rows
+
+
+def _joint(scored: dict[str, Any], key: str, j: int) -> float | str | None:
+    if "diverged" in scored:
+        return "diverged"
+    return scored[key][j] if key in scored else None
+
+
+def robustness_case(params: dict[str, Any], out: Path | None = None) -> dict[str, Any]:
+    """One controller under one of the study's robustness cases (``fault``:
+    :data:`plantlab.studies.rehab_arm.ROBUSTNESS` or ``"nominal"``), physics mode, the
+    force realisation of ``seed``: :func:`plantlab.studies.rehab_arm.case_metrics`."""
+    fault, name = params["fault"], params["controller"]
+    if fault != "nominal" and fault not in study.ROBUSTNESS:
+        raise ExperimentError(f"fault: nominal or one of {', '.join(study.ROBUSTNESS)}, "
+                              f"got {fault!r}")
+    if name not in study.CONTROLLER_NAMES:
+        raise ExperimentError(f"controller: one of {', '.join(study.CONTROLLER_NAMES)}, "
+                              f"got {name!r}")
+    plant_params, options, pulse = study.ROBUSTNESS.get(fault, ({}, {}, (0.0, 0.0)))
+    seed = int(params["seed"])
+    plant = plants.make("arm", seed=seed, **study.SAMPLING, **plant_params, **options)
+    model_plant = plants.make("arm", **study.SAMPLING)
+    runs = simulate(plant, model_plant, seed, float(params["duration"]), pulse, only=name)
+    return study.case_metrics(runs[name])
+
+
+FAULT_LABELS = {"nominal": "nominal",
+                "payload_+30%": "payload +30 % (link 2)",
+                "joint_friction": "joint friction 0.5 N m s",
+                "measurement_noise": "measurement noise (1e-3 rad, 1e-2 rad/s)",
+                "force_pulse": "force pulse (20, -20) N for 0.2 s at 10 s"}
+"""The robustness table's row labels."""
+DIVERGED_Z1 = 10.0
+"""A run "diverges" in the robustness table when it raised or its ``|z1|`` exceeded this
+(rad: the arm spun round its joints; a controller knocked 1.2 rad off by the force pulse
+and brought back, as computed torque is, has not)."""
+
+
+def robustness_cell(row: dict[str, Any]) -> str:
+    """``violations (state violations)`` of a run, or ``diverges`` (:data:`DIVERGED_Z1`)."""
+    z1 = [v for k, v in row.items() if k.startswith("max_abs_z1") and v is not None]
+    if row.get("status", "ok") != "ok" or row.get("diverged") or max(z1, default=0) > \
+            DIVERGED_Z1:
+        return "diverges"
+    return (f"{row['error_bound_violations']:,} ({row['state_constraint_violations']:,})"
+            .replace(",", " "))
+
+
+def robustness_summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The robustness table (docs/rehab-arm.md) from the sweep's rows: per case, each
+    controller's bound violations (state-constraint violations) or ``diverges``."""
+    table = []
+    for fault, label in FAULT_LABELS.items():
+        mine = {r["controller"]: r for r in rows if r.get("fault") == fault}
+        if mine:
+            table.append({"case": label, **{c: robustness_cell(mine[c]) if c in mine else "-"
+                                            for c in study.CONTROLLER_NAMES}})
+    return table
+
+
+ROBUSTNESS_CASE = SweepCase(
+    robustness_case,
+    {"fault": "nominal", "controller": "mb", "seed": 0, "duration": study.DURATION},
+    "one controller under one robustness case (physics mode): errors, bounds, effort",
+    summarise=robustness_summary)
 
 
 EXPERIMENT = Experiment(
@@ -134,6 +225,9 @@ EXPERIMENT = Experiment(
             "NN, computed torque (paper and physics mode, optional robustness)",
     run=run,
     mode="paper+physics",
-    settings={"duration": study.DURATION, "robustness": False, "video": True},
+    settings={"duration": study.DURATION, "robustness": False, "video": True,
+              "workers": None},
     quick={"duration": 6.0},
+    cases={"robustness": ROBUSTNESS_CASE},
+    compare=compare,
 )

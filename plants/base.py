@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from plantlab import mjcf
-from plantlab.plants.errors import PlantError, check_finite
+from plantlab.plants.errors import PlantError, check_finite, finite
 from plantlab.plants.integrators import RightHandSide, rk4, zoh
 from plantlab.plants.nominal import ControlAffineModel
 from plantlab.plants.rollout import Scenario
@@ -116,6 +116,8 @@ class SampledPlant:
         self.seed = seed
         self._rng = np.random.default_rng(seed)
         self._w = np.zeros(self.nw)
+        self._no_disturbance = np.zeros(self.nw)
+        self._no_disturbance.flags.writeable = False
         self.stats: dict[str, float] = {}
 
     # ------------------------------------------------------------------- interface
@@ -234,14 +236,23 @@ class SampledPlant:
             If ``u`` or ``w`` has the wrong shape or is not finite; the plant is untouched.
         """
         u = self._check_vector(u, self.nu, "input")
-        w = self._w * 0.0 if w is None else self._check_vector(w, self.nw, "disturbance")
+        w = self._no_disturbance if w is None else self._check_vector(w, self.nw,
+                                                                       "disturbance")
         applied, saturated = self.saturate(u)
         self._apply_input(applied)
         self._w = w
+        t = self.time
         self._advance()
-        if not np.isfinite(self.state()).all():
-            raise PlantError(f"{self.name}: simulation diverged at t={self.time:.4f} s")
+        problem = self._divergence()
+        if problem:
+            raise PlantError(f"{self.name}: simulation diverged in the sample from "
+                             f"t={t:.4f} s ({problem})")
         return self.measure(), applied, saturated
+
+    def _divergence(self) -> str:
+        """What went wrong in the last :meth:`_advance` (``""``: nothing); default: a
+        non-finite declared state."""
+        return "" if finite(self.state()) else "non-finite state"
 
     def _apply_input(self, u: np.ndarray) -> None:
         """Hold the (saturated) input for the coming sample."""
@@ -269,8 +280,7 @@ class SampledPlant:
 
     def _check_vector(self, v: Sequence[float], n: int, what: str) -> np.ndarray:
         if isinstance(v, np.ndarray) and v.shape == (n,) and v.dtype == np.float64:
-            if not np.isfinite(v).all():
-                check_finite(v, f"{self.name}: {what}")
+            check_finite(v, f"{self.name}: {what}")
             return v.copy()
         try:
             arr = np.array(v, dtype=float).reshape(-1)
@@ -296,6 +306,14 @@ class SampledPlant:
             "u_min": self.u_min.tolist(),
             "u_max": self.u_max.tolist(),
         }
+
+
+#: MuJoCo's warnings of an unstable simulation (index into ``data.warning``, meaning)
+_INSTABILITY = tuple((int(kind), f"NaN, inf or huge value in {name}") for kind, name in (
+    (mujoco.mjtWarning.mjWARN_BADQPOS, "qpos"),
+    (mujoco.mjtWarning.mjWARN_BADQVEL, "qvel"),
+    (mujoco.mjtWarning.mjWARN_BADQACC, "qacc"),
+))
 
 
 class VectorStatePlant(SampledPlant):
@@ -426,6 +444,9 @@ class Plant(SampledPlant):
         self.model.opt.timestep = self.dt / self.substeps
         self.data = mujoco.MjData(self.model)
         self._actuator_ids = self._ids(mujoco.mjtObj.mjOBJ_ACTUATOR, self.actuator_names())
+        ids = self._actuator_ids
+        contiguous = ids == list(range(ids[0], ids[0] + len(ids))) if ids else False
+        self._ctrl_index = slice(ids[0], ids[-1] + 1) if contiguous else ids
         self._disturbance_dofs = np.array(
             [
                 self.model.jnt_dofadr[i]
@@ -536,6 +557,24 @@ class Plant(SampledPlant):
     def _restart(self) -> None:
         mujoco.mj_resetData(self.model, self.data)
 
+    def _divergence(self) -> str:
+        """MuJoCo's own instability report, then a non-finite state: on a NaN, inf or huge
+        position, velocity or acceleration MuJoCo resets the data (state and time) and
+        counts a warning, which a finite state would hide. The counts are cleared once
+        reported."""
+        counts = self.data.warning.number
+        found = [what for kind, what in _INSTABILITY if counts[kind]]
+        if found:
+            self._clear_instability()
+            return f"MuJoCo: {'; '.join(found)}; it reset the simulation"
+        return super()._divergence()
+
+    def _clear_instability(self) -> None:
+        """Forget MuJoCo's instability warnings (after reporting them, or after steps
+        taken outside :meth:`step`, such as :meth:`linearize`'s)."""
+        for kind, _ in _INSTABILITY:
+            self.data.warning.number[kind] = 0
+
     def set_state(self, x: Sequence[float]) -> None:
         """Set the declared state vector (validated) and recompute derived quantities."""
         super().set_state(x)
@@ -555,7 +594,7 @@ class Plant(SampledPlant):
 
     def _apply_input(self, u: np.ndarray) -> None:
         """Write the (saturated) input to the model (default: actuator ``ctrl``)."""
-        self.data.ctrl[self._actuator_ids] = u
+        self.data.ctrl[self._ctrl_index] = u
 
     def reference_qpos(self, r: Sequence[float]) -> np.ndarray | None:
         """MuJoCo positions of the plant placed at the reference ``r`` (its ghost in videos),
@@ -627,6 +666,7 @@ class Plant(SampledPlant):
         a1 = np.zeros((2 * nv, 2 * nv))
         b1 = np.zeros((2 * nv, model.nu))
         mujoco.mjd_transitionFD(model, data, eps, True, a1, b1, None, None)
+        self._clear_instability()
         a, b = np.eye(2 * nv), np.zeros((2 * nv, model.nu))
         for _ in range(self.substeps):
             a, b = a1 @ a, a1 @ b + b1

@@ -9,10 +9,7 @@
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing
-import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import mujoco
 import numpy as np
@@ -20,7 +17,7 @@ from mujoco import rollout as mj_rollout
 
 from plantlab.plants.base import Plant
 from plantlab.plants.errors import PlantError, check_finite
-from plantlab.plants.progress import progress as progress_bar
+from plantlab.plants.parallel import run_in_order
 from plantlab.plants.rollout import ControllerLike, PlantLike, Scenario
 from plantlab.plants.trajectory import Trajectory
 
@@ -83,12 +80,11 @@ def open_loop_batch(
     return out
 
 
-def _closed_loop_worker(job: tuple[int, Setup, np.ndarray, float | None]
-                        ) -> tuple[int, Trajectory]:
-    index, setup, x0, duration = job
+def _closed_loop_worker(job: tuple[Setup, np.ndarray, float | None]) -> Trajectory:
+    setup, x0, duration = job
     plant, controller, scenario = setup()
     scenario = dataclasses.replace(scenario, x0=x0, duration=duration or scenario.duration)
-    return index, scenario.run(plant, controller)
+    return scenario.run(plant, controller)
 
 
 def closed_loop_batch(
@@ -120,22 +116,5 @@ def closed_loop_batch(
     list of Trajectory
         In the order of ``x0``.
     """
-    jobs = [(i, setup, np.asarray(x, dtype=float), duration) for i, x in enumerate(x0)]
-    results: list[Trajectory | None] = [None] * len(jobs)
-    bar = progress_bar(total=len(jobs), enabled=progress, desc="batch", unit="rollout")
-    if workers <= 1:
-        for job in jobs:
-            i, traj = _closed_loop_worker(job)
-            results[i] = traj
-            bar.update()
-    else:
-        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-        ctx = multiprocessing.get_context(method)
-        with ProcessPoolExecutor(max_workers=min(workers, os.cpu_count() or 1),
-                                 mp_context=ctx) as pool:
-            for fut in as_completed([pool.submit(_closed_loop_worker, j) for j in jobs]):
-                i, traj = fut.result()
-                results[i] = traj
-                bar.update()
-    bar.close()
-    return results  # type: ignore[return-value]
+    jobs = [(setup, np.asarray(x, dtype=float), duration) for x in x0]
+    return run_in_order(_closed_loop_worker, jobs, max(1, workers), progress, "batch")

@@ -14,9 +14,15 @@ class PlantError(PlantlabError):
     """Bad input to a plant: unknown name or parameter, wrong shape, NaN or inf, bad file."""
 
 
+def finite(values: np.ndarray) -> bool:
+    """Whether the float vector ``values`` holds only finite numbers (the fast form of
+    ``np.isfinite(values).all()`` for the short vectors of a control step)."""
+    return np.count_nonzero(np.isfinite(values)) == values.size
+
+
 def check_finite(values: np.ndarray, what: str) -> None:
     """Raise :class:`PlantError` naming ``what`` if ``values`` holds NaN or inf."""
-    if not np.all(np.isfinite(values)):
+    if not finite(np.asarray(values, dtype=float)):
         raise PlantError(f"{what} must be finite, got {np.asarray(values).tolist()}")
 
 

@@ -4,6 +4,7 @@ files."""
 
 from __future__ import annotations
 
+import bisect
 import inspect
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -174,8 +175,169 @@ class JointTrajectory:
                 "offset": self.offset.tolist()}
 
 
+class _JointReference:
+    """A joint trajectory given by ``position``, ``velocity``, ``acceleration`` (each of
+    length ``n``); calling it gives the rollout reference ``[qd, qd']``."""
+
+    def position(self, t: float) -> np.ndarray:
+        raise NotImplementedError
+
+    def velocity(self, t: float) -> np.ndarray:
+        raise NotImplementedError
+
+    def acceleration(self, t: float) -> np.ndarray:
+        raise NotImplementedError
+
+    def __call__(self, t: float) -> np.ndarray:
+        return np.concatenate([self.position(t), self.velocity(t)])
+
+
+class JointMoves(_JointReference):
+    """Rest-to-rest joint moves through ``waypoints``, all joints synchronised, limited in
+    velocity, acceleration and jerk (per joint) by ruckig.
+
+    One ruckig trajectory per segment (ruckig's own waypoint mode needs its cloud
+    service): segment ``i`` starts at waypoint ``i`` at rest after ``dwell`` seconds and
+    ends at waypoint ``i + 1`` at rest, time-optimal for the slowest joint, the others
+    stretched to the same duration (ruckig's time synchronisation). Before the first move
+    and after the last the reference holds the waypoint.
+
+    Parameters
+    ----------
+    waypoints : array_like, shape (m, n)
+        Joint positions (m >= 2).
+    max_velocity, max_acceleration, max_jerk : float or array_like, shape (n,)
+        Limits per joint (rad/s, rad/s^2, rad/s^3).
+    dwell : float
+        Rest (s) at each waypoint before moving on.
+    """
+
+    kind = "joint_moves"
+
+    def __init__(self, waypoints: Sequence[Sequence[float]], max_velocity: Any,
+                 max_acceleration: Any, max_jerk: Any, dwell: float = 0.5) -> None:
+        points = np.asarray(waypoints, dtype=float)
+        if points.ndim != 2 or points.shape[0] < 2 or not np.all(np.isfinite(points)):
+            raise PlantError("joint_moves: waypoints must be a finite (m >= 2, n) array")
+        n = points.shape[1]
+        limits = []
+        for what, value in (("max_velocity", max_velocity),
+                            ("max_acceleration", max_acceleration), ("max_jerk", max_jerk)):
+            try:
+                vec = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+            except ValueError as exc:
+                raise PlantError(f"joint_moves: {what} must be a scalar or {n} values") from exc
+            if not np.all(np.isfinite(vec) & (vec > 0)):
+                raise PlantError(f"joint_moves: {what} must be finite and > 0")
+            limits.append(vec)
+        if not (np.isfinite(dwell) and dwell >= 0):
+            raise PlantError("joint_moves: dwell must be >= 0")
+        self.waypoints, self.dwell = points, float(dwell)
+        self.max_velocity, self.max_acceleration, self.max_jerk = limits
+        otg = ruckig.Ruckig(n)
+        self._segments, self._starts = [], []
+        start = self.dwell
+        for a, b in zip(points[:-1], points[1:], strict=True):
+            inp = ruckig.InputParameter(n)
+            inp.current_position, inp.target_position = a.tolist(), b.tolist()
+            inp.current_velocity = inp.current_acceleration = [0.0] * n
+            inp.target_velocity = inp.target_acceleration = [0.0] * n
+            inp.max_velocity = self.max_velocity.tolist()
+            inp.max_acceleration = self.max_acceleration.tolist()
+            inp.max_jerk = self.max_jerk.tolist()
+            traj = ruckig.Trajectory(n)
+            result = otg.calculate(inp, traj)
+            if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+                raise PlantError(f"ruckig failed: {result}")
+            self._segments.append(traj)
+            self._starts.append(start)
+            start += traj.duration + self.dwell
+        self.duration = start
+        """Time (s) at which the last dwell ends."""
+        self._last_time: float | None = None
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] = ()
+
+    def _sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(qd, qd', qd'')`` at ``t``; the last sample is kept, as a control step asks
+        for all three (and the reference) at the same time."""
+        if t == self._last_time:
+            return self._last
+        i = bisect.bisect_right(self._starts, t) - 1
+        if i < 0:
+            n = self.waypoints.shape[1]
+            sample = self.waypoints[0].copy(), np.zeros(n), np.zeros(n)
+        else:
+            seg = self._segments[i]
+            p, v, a = seg.at_time(min(t - self._starts[i], seg.duration))
+            sample = np.array(p), np.array(v), np.array(a)
+        for part in sample:  # shared by the callers of this sample
+            part.flags.writeable = False
+        self._last_time, self._last = t, sample
+        return sample
+
+    def position(self, t: float) -> np.ndarray:
+        return self._sample(t)[0]
+
+    def velocity(self, t: float) -> np.ndarray:
+        return self._sample(t)[1]
+
+    def acceleration(self, t: float) -> np.ndarray:
+        return self._sample(t)[2]
+
+    def segment_durations(self) -> list[float]:
+        """Duration (s) of each move (every joint's, synchronised)."""
+        return [seg.duration for seg in self._segments]
+
+    def config(self) -> dict[str, Any]:
+        return {"kind": self.kind, "waypoints": self.waypoints.tolist(),
+                "max_velocity": self.max_velocity.tolist(),
+                "max_acceleration": self.max_acceleration.tolist(),
+                "max_jerk": self.max_jerk.tolist(), "dwell": self.dwell}
+
+
+class JointSpline(_JointReference):
+    """A periodic joint trajectory through samples ``positions[k]`` at ``times[k]``
+    (``scipy.interpolate.CubicSpline``, periodic: continuous ``qd, qd', qd''``).
+
+    The last sample must equal the first (one period, ``times[-1] - times[0]``).
+    """
+
+    kind = "joint_spline"
+
+    def __init__(self, times: Sequence[float], positions: Sequence[Sequence[float]]) -> None:
+        from scipy.interpolate import CubicSpline
+
+        t = np.asarray(times, dtype=float)
+        q = np.asarray(positions, dtype=float)
+        if (t.ndim != 1 or q.ndim != 2 or q.shape[0] != t.size or t.size < 4
+                or np.any(np.diff(t) <= 0) or not np.all(np.isfinite(q))):
+            raise PlantError("joint_spline: times must increase and match >= 4 finite samples")
+        if not np.allclose(q[0], q[-1], rtol=0, atol=1e-9):
+            raise PlantError("joint_spline: the last sample must equal the first (periodic)")
+        self.times, self.positions = t, q
+        self._spline = CubicSpline(t, q, bc_type="periodic")
+        self.period = float(t[-1] - t[0])
+
+    def _at(self, t: float, order: int) -> np.ndarray:
+        return self._spline(self.times[0] + (t - self.times[0]) % self.period, order)
+
+    def position(self, t: float) -> np.ndarray:
+        return self._at(t, 0)
+
+    def velocity(self, t: float) -> np.ndarray:
+        return self._at(t, 1)
+
+    def acceleration(self, t: float) -> np.ndarray:
+        return self._at(t, 2)
+
+    def config(self) -> dict[str, Any]:
+        return {"kind": self.kind, "times": self.times.tolist(),
+                "positions": self.positions.tolist()}
+
+
 KINDS: dict[str, type] = {cls.kind: cls for cls in (Constant, Steps, SmoothMoves,
-                                                     JointTrajectory)}
+                                                     JointTrajectory, JointMoves,
+                                                     JointSpline)}
 
 
 def from_config(config: Any, where: str = "reference") -> Reference:

@@ -32,6 +32,9 @@ class RigidBodyModel:
             raise PlantError(f"Pinocchio model has no frame {frame!r}")
         self.frame_id = model.getFrameId(frame)
         self.plane = list(plane)
+        self._zero = np.zeros(model.nv)
+        self._upper = np.triu(np.ones((model.nv, model.nv), dtype=bool))
+        self._damped = bool(np.any(model.damping != 0))
 
     @classmethod
     def from_spec(cls, spec: mujoco.MjSpec, frame: str, plane: tuple[int, ...] = (0, 1, 2)):
@@ -42,9 +45,9 @@ class RigidBodyModel:
             return cls(pin.buildModelFromMJCF(str(path)), frame, plane)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """Joint-space inertia ``M(q)`` (CRBA, symmetrised)."""
+        """Joint-space inertia ``M(q)`` (CRBA, whose upper triangle is mirrored)."""
         m = pin.crba(self.model, self.data, np.asarray(q, dtype=float))
-        return np.triu(m) + np.triu(m, 1).T
+        return np.where(self._upper, m, m.T)
 
     def coriolis(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Coriolis/centrifugal matrix ``C(q, q')`` with ``M' - 2C`` skew."""
@@ -58,10 +61,12 @@ class RigidBodyModel:
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
 
     def bias(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``C(q, q') q' + G(q)`` by RNEA with zero acceleration."""
-        n = self.model.nv
-        return pin.rnea(self.model, self.data, np.asarray(q, float), np.asarray(v, float),
-                        np.zeros(n)).copy()
+        """``C(q, q') q' + G(q) + D q'``: RNEA with zero acceleration plus the model's
+        viscous joint damping ``D`` (``model.damping``, which Pinocchio's algorithms
+        ignore; zero unless the model file gives it)."""
+        v = np.asarray(v, float)
+        torque = pin.rnea(self.model, self.data, np.asarray(q, float), v, self._zero)
+        return torque + self.model.damping * v if self._damped else torque.copy()
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Translational Jacobian of the frame in world axes, rows ``plane``."""
@@ -70,6 +75,18 @@ class RigidBodyModel:
         pin.updateFramePlacements(self.model, self.data)
         j = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
         return j[:3][self.plane].copy()
+
+    def wrench_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """6 x n Jacobian ``[J_p; J_r]`` of the frame in world axes: a world-frame wrench
+        ``[f, m]`` at the frame acts as ``J' [f, m]``."""
+        q = np.asarray(q, dtype=float)
+        return pin.computeFrameJacobian(self.model, self.data, q, self.frame_id,
+                                        pin.LOCAL_WORLD_ALIGNED).copy()
+
+    def frame_position(self, q: np.ndarray) -> np.ndarray:
+        """World position of the frame (m)."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return self.data.oMf[self.frame_id].translation.copy()
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Joint accelerations by ABA."""

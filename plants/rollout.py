@@ -16,7 +16,7 @@ import numpy as np
 
 from plantlab.plants.constraints import Constraint, unique_names
 from plantlab.plants.disturbances import Sample, as_channels
-from plantlab.plants.errors import PlantError, check_finite
+from plantlab.plants.errors import PlantError, check_finite, finite
 from plantlab.plants.progress import progress as progress_bar
 from plantlab.plants.trajectory import Trajectory, package_versions
 
@@ -251,31 +251,34 @@ def rollout(
     controller.reset()
     step = _step_function(plant, controller)
     done = n
+    times, states, qpos, outputs, references, disturbances, commanded, applied, saturated = (
+        rec[key] for key in ("time", "state", "qpos", "output", "reference", "disturbance",
+                             "u_commanded", "u_applied", "saturated"))
     for k in progress_bar(range(n), enabled=progress, desc=f"rollout {plant.name}",
                           unit="step"):
-        t = rec["time"][k]
+        t = times[k]
         y = harness.observe()
         x, sample = harness.x, harness.sample
         if stop is not None and stop(t, x):
             done = k
             break
         r = np.asarray(ref(t), dtype=float)
-        rec["state"][k] = x
-        rec["qpos"][k] = plant.positions()
-        rec["output"][k] = y
-        rec["reference"][k] = r
-        rec["disturbance"][k] = sample.dynamics
+        states[k] = x
+        qpos[k] = plant.positions()
+        outputs[k] = y
+        references[k] = r
+        disturbances[k] = sample.dynamics
         for key, values in injected.items():
             values[k] = (sample.wrenches[key[5:]] if key.startswith("body_")
                          else getattr(sample, key))
         u = controller.compute(t, y, r)
-        if u.shape != (plant.nu,) or not np.all(np.isfinite(u)):
+        if u.shape != (plant.nu,) or not finite(u):
             raise PlantError(
                 f"controller {controller.describe().get('controller')} returned input "
                 f"{u.tolist()} at t={t:.4f} s (need {plant.nu} finite values)"
             )
-        rec["u_commanded"][k] = u
-        rec["u_applied"][k], rec["saturated"][k], excess = harness.apply(u, step)
+        commanded[k] = u
+        applied[k], saturated[k], excess = harness.apply(u, step)
         for name, value in excess.items():
             limits[name][k] = value
         _record(stats, controller.stats, k, n)

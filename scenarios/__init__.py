@@ -1,6 +1,6 @@
 """Scenario files: one TOML file that says everything a ``plantlab simulate`` run needs and
 reproduces it bit for bit (:mod:`plantlab.scenarios.file`)."""
 
-from plantlab.scenarios.file import ScenarioError, dumps, load, resolve, run
+from plantlab.scenarios.file import ScenarioError, dumps, load, resolve, run, save, summary
 
-__all__ = ["ScenarioError", "dumps", "load", "resolve", "run"]
+__all__ = ["ScenarioError", "dumps", "load", "resolve", "run", "save", "summary"]

@@ -58,11 +58,12 @@ from plantlab.controllers.registry import CONTROLLERS, make_controller
 from plantlab.errors import PlantlabError
 from plantlab.plants.constraints import from_config as constraint_from_config
 from plantlab.plants.disturbances import Channels, Disturbance, channels_from_config
+from plantlab.plants.metrics import constraint_violation_steps, tracking_summary
 from plantlab.plants.references import Constant
 from plantlab.plants.references import from_config as reference_from_config
 from plantlab.plants.registry import plant_class
 from plantlab.plants.rollout import rollout
-from plantlab.plants.trajectory import Trajectory
+from plantlab.plants.trajectory import Trajectory, atomic_write
 from plantlab.studies import scenario as default_scenario
 
 
@@ -435,3 +436,19 @@ def dumps(resolved: dict[str, Any]) -> str:
     header = "# plantlab scenario (resolved: every default filled in; rerun with\n" \
              "# plantlab simulate --config THIS_FILE --out DIR)\n"
     return header + tomli_w.dumps(resolved)
+
+
+def save(folder: Path, traj: Trajectory, resolved: dict[str, Any]) -> None:
+    """Write a run's ``trajectory.npz`` (+ ``.json``) and its resolved ``scenario.toml``
+    into ``folder``, atomically."""
+    traj.save(folder / "trajectory.npz")
+    text = dumps(resolved).encode()
+    atomic_write(folder / "scenario.toml", lambda f: f.write(text))
+
+
+def summary(traj: Trajectory, plant: Any) -> dict[str, Any]:
+    """A run's metrics: plant, controller, the tracking summary and the samples each
+    constraint was violated (what ``plantlab simulate`` and a sweep record)."""
+    return {"plant": plant.name, "controller": traj.metadata["controller"]["controller"],
+            **tracking_summary(traj),
+            "constraint_violation_steps": constraint_violation_steps(traj)}

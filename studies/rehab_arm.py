@@ -99,6 +99,10 @@ SCENARIOS: dict[type, Callable[[Plant], Scenario]] = {RehabArm: task_scenario}
 """The arm's default scenario (and the paper-mode arm's, a subclass) is the study's task."""
 
 
+CONTROLLER_NAMES = ("mb", "nn", "nn_inertia", "pd", "two_layer_nn", "computed_torque")
+"""The study's controllers and baselines, as :func:`make_controllers` names them."""
+
+
 def make_controllers(model_plant: Plant, force: Callable[[float], np.ndarray]
                      ) -> dict[str, Controller]:
     """The study's controllers (MB, NN, NN with the model's inertia) and the baselines (PD,

@@ -117,7 +117,7 @@ def test_nn_weight_law_bounded_under_bounded_input():
         y = np.r_[TRAJ.position(t), TRAJ.velocity(t) + 0.15 * np.sin([t, 1.3 * t])]
         e = ctrl.errors(t, y + 0.01 * rng.standard_normal(4))
         s = ctrl.basis(np.concatenate([e.q, e.v, e.alpha, e.alpha_rate]))
-        s_max = max(s_max, float(np.linalg.norm(s)))
+        s_max = max(s_max, float(np.linalg.norm(s)))  # the full layout: one S for both joints
         ctrl._advance(s, e.z2)
     norms = np.linalg.norm(ctrl.weights, axis=0)
     assert np.all(norms <= s_max / sigma + 1e-9)

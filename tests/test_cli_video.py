@@ -55,8 +55,9 @@ def one_line(err: str) -> str:
 def test_list_json(capsys):
     assert main(["list", "--json"]) == 0
     listing = json.loads(capsys.readouterr().out)
-    assert set(listing) == {"plants", "controllers", "experiments"}
+    assert set(listing) == {"plants", "controllers", "experiments", "sweeps"}
     assert set(plants.plant_names()) <= set(listing["plants"])
+    assert "rehab-robustness" in listing["sweeps"]
 
 
 @pytest.mark.parametrize("plant", ["cartpole", "pneumatic", "arm"])
@@ -344,7 +345,7 @@ def test_run_with_settings_writes_the_record(tmp_path, capsys):
                  "video=false", "--out", str(out)]) == 0
     record = json.loads((out / "metrics.json").read_text())
     assert set(record) == {"experiment", "mode", "settings", "seed", "quick", "versions",
-                           "command", "metrics", "paper"}
+                           "commit", "command", "metrics", "paper"}
     assert record["settings"]["duration"] == 0.5 and record["settings"]["video"] is False
     assert record["quick"] is True and record["seed"] == 0
     assert len(Trajectory.load(out / "trajectory.npz")) == 50  # 0.5 s at 10 ms

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from plantlab import plants
-from plantlab.plants.errors import PlantError
+from plantlab.plants.errors import PlantError, finite
 
 NAMES = plants.plant_names()
 
@@ -55,6 +55,26 @@ def test_refuses_non_finite_input(plant, bad):
         plant.step(np.zeros(plant.nu), np.full(plant.nw, bad))
     with pytest.raises(PlantError, match="finite"):
         plant.set_state(np.full(plant.nx, bad))
+
+
+def test_finite_is_exact():
+    assert finite(np.array([1.7e308, 1.7e308, -1.7e308]))
+    assert finite(np.zeros(3)) and finite(np.zeros(0))
+    for bad in (np.nan, np.inf, -np.inf):
+        assert not finite(np.array([1.0, bad]))
+
+
+def test_mujoco_instability_is_an_error_not_a_silent_reset():
+    """MuJoCo resets the data on a huge acceleration; the plant reports it instead of
+    carrying on from the reset state with a finite state and a restarted clock."""
+    plant = plants.make("ur5")
+    for _ in range(3):
+        plant.step(np.zeros(plant.nu))
+    with pytest.raises(PlantError, match="diverged in the sample from t=0.0030 s.*qacc"):
+        plant.step(np.zeros(plant.nu), np.array([0, 0, 0, 0, 0, 1e300]))
+    plant.set_state(plant.default_state())  # not a reset: the report itself was cleared
+    plant.step(np.zeros(plant.nu))
+    assert np.isfinite(plant.state()).all()
 
 
 def test_refuses_wrong_shapes(plant):
