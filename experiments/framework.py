@@ -22,8 +22,9 @@ from pathlib import Path
 from typing import Any
 
 from plantlab.errors import PlantlabError
+from plantlab.experiments.tables import tables_markdown
 from plantlab.plants.outputs import staged_output
-from plantlab.plants.trajectory import package_versions, source_commit, write_json
+from plantlab.plants.trajectory import atomic_write, package_versions, source_commit, write_json
 
 
 class ExperimentError(PlantlabError):
@@ -112,6 +113,12 @@ class Experiment:
         ``compare(record) -> rows``: from a ``metrics.json`` record, the numbers a report
         sets side by side, each ``{"quantity", "document", "paper", "physics"}`` (``None``
         where there is none).
+    tables : callable, optional
+        ``tables(folder) -> {key: markdown}``: the tables its docs show, from a finished
+        run's folder (its ``metrics.json`` and the files the run wrote); every run writes
+        them to ``tables.md``. A doc shows block ``key`` of the run committed in
+        ``docs/reports/NAME`` between ``<!-- report: docs/reports/NAME#key -->`` and
+        ``<!-- /report -->``, and ``tests/test_report.py`` checks that it is the same.
     """
 
     name: str
@@ -122,6 +129,7 @@ class Experiment:
     quick: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     cases: Mapping[str, SweepCase] = dataclasses.field(default_factory=dict)
     compare: Callable[[dict[str, Any]], list[dict[str, Any]]] | None = None
+    tables: Callable[[Path], dict[str, str]] | None = None
 
     def resolve(self, quick: bool = False, overrides: Mapping[str, Any] | None = None
                 ) -> dict[str, Any]:
@@ -191,4 +199,7 @@ def run_experiment(experiment: Experiment, out: str | Path, quick: bool = False,
             "paper": result.paper,
         }
         write_json(Path(tmp) / "metrics.json", record)
+        if experiment.tables is not None:
+            text = tables_markdown(experiment.tables(Path(tmp))).encode()
+            atomic_write(Path(tmp) / "tables.md", lambda f: f.write(text))
     return record

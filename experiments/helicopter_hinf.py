@@ -28,6 +28,7 @@ from plantlab.experiments.framework import (
     Result,
     SweepCase,
 )
+from plantlab.experiments.tables import markdown_table, record
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.parallel import run_in_order
 from plantlab.plants.progress import progress as progress_bar
@@ -133,6 +134,41 @@ def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+TABLE_COLUMNS = {"fl": f"FL (-{study.FL_POLE:g})", "hinf_enmpc": "ENMPC, printed P4",
+                 "hinf_enmpc_ga": "ENMPC, printed P4, GA",
+                 "hinf_enmpc_fl_clf": "ENMPC, CLF of our FL"}
+"""The controllers docs/clf-nmpc.md's table shows, and their headings."""
+
+
+def docs_tables(folder: Path) -> dict[str, str]:
+    """``Experiment.tables``: docs/clf-nmpc.md's helicopter table (block ``index``): the
+    eq. 55 index (the lowest in bold) and the position errors per controller and mode."""
+    run = record(folder)
+    rows = {row["case"]: row for row in run["metrics"]["table"]}
+    labels = [c for c in TABLE_COLUMNS if c in rows["index"]["paper_mode"]]
+    document = ", ".join(f"{'FL' if k == 'fl' else 'ENMPC'} {v:g}"
+                         for k, v in sorted(run["paper"]["index"].items()))
+    out = []
+    for mode in ("paper", "physics"):
+        index = rows["index"][f"{mode}_mode"]
+        best = min(index[c] for c in labels)
+        out.append([f"{mode}: index eq. 55", document if mode == "paper" else "",
+                    *(f"**{index[c]:.1f}**" if index[c] == best else f"{index[c]:.1f}"
+                      for c in labels)])
+        out.append([f"{mode}: max / RMS position error (m)", "",
+                    *(f"{rows['max_position_error_m'][f'{mode}_mode'][c]:.3f} / "
+                      f"{rows['rms_position_error_m'][f'{mode}_mode'][c]:.4f}"
+                      for c in labels)])
+        out.append([f"{mode}: max position error after 5 s (m)", "",
+                    *(f"{rows['max_position_error_after_5s_m'][f'{mode}_mode'][c]:.4f}"
+                      for c in labels)])
+    ms = run["metrics"]["optimiser_ms_median"]
+    caption = ("Index of eq. 55 and position errors; CMA-ES unless marked GA (median ms per "
+               "optimisation: " + ", ".join(f"{k} {v:.0f}" for k, v in ms.items()) + ").")
+    return {"index": markdown_table(["", "document", *(TABLE_COLUMNS[c] for c in labels)],
+                                    out, caption)}
+
+
 def fl_pole_case(params: dict[str, Any], out: Path | None = None) -> dict[str, Any]:
     """Feedback linearisation with every closed-loop pole at ``-pole`` (1/s) on the study's
     disturbed scenario, ``mode`` paper (the hover model) or physics (MuJoCo): the eq. 55
@@ -179,4 +215,5 @@ EXPERIMENT = Experiment(
                                 "feedback linearisation with poles at -pole: eq. 55 index",
                                 summarise=pole_summary)},
     compare=compare,
+    tables=docs_tables,
 )

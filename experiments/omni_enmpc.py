@@ -97,6 +97,7 @@ from plantlab.experiments.framework import (
     Result,
     SweepCase,
 )
+from plantlab.experiments.tables import markdown_table, number, record
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.metrics import stat_percentiles
 from plantlab.plants.omni import OmniRobot
@@ -342,6 +343,30 @@ def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def docs_tables(folder: Path) -> dict[str, str]:
+    """``Experiment.tables``: docs/clf-nmpc.md's Table 4 (block ``table4``): FL and
+    GPMN-ENMPC costs per initial state, the document's, paper and physics mode."""
+    metrics = record(folder)["metrics"]
+    rows = []
+    for row in metrics["table4"]:
+        ours = [(row[mode] or {}).get(name) for mode in ("paper_mode", "physics_mode")
+                for name in ("fl", "enmpc")]
+        rows.append(["(" + ",".join(f"{v:g}" for v in row["case"]) + ")",
+                     f"{row['document']['fl']:g}", f"{row['document']['enmpc']:g}",
+                     *(number(v, ".1f") for v in ours)])
+    ms = {k: metrics[f"optimiser_ms_{k}"] for k in ("median", "p99")}
+    caption = (f"Cost J per initial state; ENMPC below the document's ENMPC in "
+               f"{metrics['count_enmpc_below_document_enmpc']}/{metrics['n_states']} and below "
+               f"our FL in {metrics['count_enmpc_below_fl']}/{metrics['n_states']} (paper), "
+               f"below FL in {metrics['count_physics_enmpc_below_fl']}/{metrics['n_states']} "
+               f"(physics); ms per re-plan median / p99: paper "
+               f"{ms['median']['cma_es']:.0f} / {ms['p99']['cma_es']:.0f}, physics "
+               f"{ms['median']['cma_es_physics']:.0f} / {ms['p99']['cma_es_physics']:.0f}.")
+    return {"table4": markdown_table(
+        ["x0", "document FL", "document ENMPC", "paper FL", "paper ENMPC", "physics FL",
+         "physics ENMPC"], rows, caption)}
+
+
 EXPERIMENT = Experiment(
     name="omni-enmpc",
     summary="GPMN-ENMPC vs feedback linearisation on the omni robot: Table 4 in paper and "
@@ -359,4 +384,5 @@ EXPERIMENT = Experiment(
                                              "physics_duration": study.T_FINAL},
                                "one initial state of Table 4 in one mode: the costs")},
     compare=compare,
+    tables=docs_tables,
 )

@@ -25,6 +25,7 @@ from plantlab.experiments.framework import (
     Result,
     SweepCase,
 )
+from plantlab.experiments.tables import markdown_table, record
 from plantlab.plants.base import Plant
 from plantlab.plants.errors import PlantError
 from plantlab.plants.figures import plt, save_figure
@@ -153,6 +154,34 @@ def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def docs_tables(folder: Path) -> dict[str, str]:
+    """``Experiment.tables``: docs/rehab-arm.md's results (block ``results``): per
+    controller and mode the largest ``|z1|``, ``|z2|`` and ``|tau|`` per joint and the
+    violated samples."""
+    metrics = record(folder)["metrics"]
+    rows = []
+    for name in metrics["paper"]:
+        for mode in ("paper", "physics"):
+            scored = metrics[mode].get(name)
+            if scored is None:
+                continue
+            if "diverged" in scored:
+                rows.append([name, mode, f"diverged: {scored['diverged']}", "", "", "", ""])
+                continue
+            rows.append([name, mode, *(" / ".join(f"{v:.2g}" for v in scored[key])
+                                       for key in ("max_abs_z1", "max_abs_z2")),
+                         scored["state_constraint_violations"],
+                         scored["error_bound_violations"],
+                         " / ".join(f"{v:.3g}" for v in scored["max_abs_tau"])])
+    samples = round(record(folder)["settings"]["duration"] / study.SAMPLING["dt"])
+    caption = (f"Per joint (1 / 2): max |z1| (rad), max |z2| (rad/s), max |tau| (N m); "
+               f"violations: samples of {samples} outside the state constraints "
+               "(kc1, kc2) and the error bounds (ka, kb).")
+    return {"results": markdown_table(
+        ["controller", "mode", "max |z1|", "max |z2|", "state viol.", "bound viol.",
+         "max |tau|"], rows, caption)}
+
+
 def _joint(scored: dict[str, Any], key: str, j: int) -> float | str | None:
     if "diverged" in scored:
         return "diverged"
@@ -230,4 +259,5 @@ EXPERIMENT = Experiment(
     quick={"duration": 6.0},
     cases={"robustness": ROBUSTNESS_CASE},
     compare=compare,
+    tables=docs_tables,
 )

@@ -12,6 +12,7 @@ per run), ``tables.md`` (the tables of ``docs/robots.md``), a figure per robot a
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -19,11 +20,12 @@ import numpy as np
 
 from plantlab import plants
 from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.experiments.tables import record
 from plantlab.plants.errors import PlantError
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.progress import progress as progress_bar
 from plantlab.plants.rollout import rollout
-from plantlab.plants.trajectory import Trajectory, atomic_write, write_json
+from plantlab.plants.trajectory import Trajectory, write_json
 from plantlab.plants.video import write_video
 from plantlab.studies import robot_arms as study
 
@@ -134,6 +136,13 @@ def tables(rows: list[dict[str, Any]], circles: dict[str, dict[str, Any]]) -> st
     return "\n".join(out) + "\n"
 
 
+def docs_tables(folder: Path) -> dict[str, str]:
+    """``Experiment.tables``: docs/robots.md's tables (block ``results``) from a finished
+    run's ``runs.json`` and ``metrics.json``."""
+    rows = json.loads((Path(folder) / "runs.json").read_text())
+    return {"results": tables(rows, record(folder)["metrics"]["circle"])}
+
+
 def run(ctx: Context) -> Result:
     """The grid, the circles, the figures and the videos (module docstring)."""
     controllers = tuple(ctx["controllers"])
@@ -185,8 +194,6 @@ def run(ctx: Context) -> Result:
                 write_video(model_plant, runs[best], ctx.out / f"{robot}_circle_{best}.mp4",
                             fps=30, width=480, height=360, progress=ctx.progress)
     write_json(ctx.out / "runs.json", rows)
-    text = tables(rows, metrics["circle"]).encode()
-    atomic_write(ctx.out / "tables.md", lambda f: f.write(text))
     return Result(metrics, mode="paper+physics")
 
 
@@ -224,4 +231,5 @@ EXPERIMENT = Experiment(
     quick={"robots": ("double-pendulum",), "faults": ("nominal", "payload_1kg"),
            "video": False},
     compare=compare,
+    tables=docs_tables,
 )

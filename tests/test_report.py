@@ -4,6 +4,7 @@ benchmark outputs; the docs' tables checked against the reports committed beside
 from __future__ import annotations
 
 import json
+import re
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import pytest
 from plantlab.cli import main
 from plantlab.experiments.framework import run_experiment
 from plantlab.experiments.registry import experiment
-from plantlab.experiments.robot_arms import tables
+from plantlab.experiments.tables import tables_markdown
 from plantlab.report import ReportError, build
 from plantlab.report.build import markdown_tables, sweep_summary_markdown
 from plantlab.sweeps.config import parse
@@ -88,22 +89,38 @@ def test_report_refuses_bad_sources_and_writes_nothing(sources, tmp_path):
     assert main(["report", str(tmp_path / "nothing"), "--out", str(tmp_path / "s")]) == 2
 
 
-def test_the_docs_robot_tables_are_the_committed_report_s():
-    """docs/robots.md shows, between its report markers, exactly the tables of the run
-    committed in docs/reports/robot-arms (and that run's tables.md): a rerun that changes
-    a number, or a stale row left in the doc, fails here."""
-    report = DOCS / "reports" / "robot-arms"
-    record = json.loads((report / "metrics.json").read_text())
-    rows = json.loads((report / "runs.json").read_text())
-    expected = tables(rows, record["metrics"]["circle"])
-    assert (report / "tables.md").read_text() == expected
-    doc = (DOCS / "robots.md").read_text()
-    begin, end = "<!-- report: docs/reports/robot-arms/tables.md -->", "<!-- /report -->"
-    assert doc.count(begin) == 1 and doc.count(end) == 1
-    shown = doc.split(begin)[1].split(end)[0].strip()
-    assert shown == expected.strip()
-    assert len(markdown_tables(shown)) == 3
-    assert record["command"].startswith("plantlab run robot-arms") and record["seed"] == 0
+REPORTS = sorted(p.parent for p in (DOCS / "reports").glob("*/metrics.json"))
+MARKER = re.compile(r"<!-- report: docs/reports/([\w-]+)#([\w-]+) -->")
+
+
+@pytest.mark.parametrize("folder", REPORTS, ids=[f.name for f in REPORTS])
+def test_the_docs_tables_are_the_committed_experiment_runs(folder):
+    """Every block of an experiment run committed in docs/reports/NAME is shown, exactly,
+    in one doc between ``<!-- report: docs/reports/NAME#KEY -->`` and ``<!-- /report -->``
+    (rebuilt from the run's ``metrics.json`` and files by the experiment's ``tables``, and
+    equal to the run's ``tables.md``): a rerun that changes a number, or a stale row left
+    in a doc, fails here."""
+    record = json.loads((folder / "metrics.json").read_text())
+    assert record["command"].startswith(f"plantlab run {record['experiment']}")
+    assert record["seed"] == 0 and not record["quick"]
+    blocks = experiment(record["experiment"]).tables(folder)
+    assert (folder / "tables.md").read_text() == tables_markdown(blocks)
+    docs = {doc.name: doc.read_text() for doc in DOCS.glob("*.md")}
+    for key, expected in blocks.items():
+        shown = [_block(text, f"docs/reports/{folder.name}#{key}")
+                 for text in docs.values() if f"docs/reports/{folder.name}#{key} " in text]
+        assert shown == [expected.strip()], key
+        assert markdown_tables(expected), key
+
+
+def test_every_docs_report_marker_names_a_committed_block():
+    """No doc shows a block that no committed run has (a renamed or dropped table)."""
+    for doc in DOCS.glob("*.md"):
+        for name, key in MARKER.findall(doc.read_text()):
+            folder = DOCS / "reports" / name
+            blocks = experiment(json.loads((folder / "metrics.json").read_text())[
+                "experiment"]).tables(folder)
+            assert key in blocks, f"{doc.name}: {name}#{key}"
 
 
 def _block(doc: str, source: str) -> str:
