@@ -22,6 +22,7 @@ from plantlab import plants
 from plantlab.controllers.adp.discrete import ADPResult, plant_step, q_learning
 from plantlab.controllers.linear import LQR
 from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.experiments.tables import markdown_table, record
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory
@@ -99,7 +100,19 @@ def run(ctx: Context) -> Result:
     return Result(metrics, {"method": "Q-learning (Bradtke, Ydstie & Barto 1994) as in SPEC §4"})
 
 
+def docs_tables(folder: Path) -> dict[str, str]:
+    """``Experiment.tables``: docs/adp.md's MuJoCo table (block ``results``): per plant the
+    samples, K's error against the LQR of ``mjd_transitionFD`` and the closed-loop costs."""
+    rows = [[name, m["samples"], f"{m['k0_rel_err']:.3g}", f"{m['k_rel_err']:.2g}",
+             f"{m['cost_learned']:.8g} / {m['cost_lqr_fd']:.8g}"]
+            for name, m in record(folder)["metrics"].items()]
+    return {"results": markdown_table(
+        ["plant", "samples", "rel. error of K0", "rel. error of K", "closed-loop cost learned "
+         "/ LQR"], rows, "Q-learning on MuJoCo data against the LQR of the linearisation.")}
+
+
 EXPERIMENT = Experiment(
+    tables=docs_tables,
     name="adp-mujoco",
     summary="model-free Q-learning of the cart-pole and helicopter LQR gains from physics data",
     run=run,

@@ -31,6 +31,7 @@ from plantlab.controllers.adp.continuous import (
 from plantlab.controllers.adp.discrete import linear_step, q_learning
 from plantlab.controllers.adp.hinf import hinf_q_learning
 from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.experiments.tables import markdown_table, record
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.integrators import zoh
 from plantlab.studies.adp import (
@@ -170,6 +171,37 @@ def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def docs_tables(folder: Path) -> dict[str, str]:
+    """``Experiment.tables``: docs/adp.md's results (block ``results``), each metric
+    beside what the document (or an exact solution) says."""
+    m = record(folder)["metrics"]
+    rows = [
+        ["`ct_hdp_rel_err` (integral RL: 0.1 s samples, 1.5 s updates, "
+         f"{m['ct_hdp_updates']} updates)", f"{m['ct_hdp_rel_err']:.2g} vs the CARE",
+         "document: P equal to P* to 4 digits after 40 updates"],
+        ["`ct_hdp_60s_vs_document_ct_hdp` (the same P)",
+         f"{m['ct_hdp_60s_vs_document_ct_hdp']:.2g} max abs", "the printed CT-HDP P"],
+        ["`ct_hdp_converged_rel_err` (longer run)", f"{m['ct_hdp_converged_rel_err']:.2g}",
+         "-"],
+        ["`ct_hdp_updates_to_1e-6`", m["ct_hdp_updates_to_1e-6"], "-"],
+        ["`ct_hdp_iter39_vs_document` (model-based iterate 39, P0 = 0, T = 0.1)",
+         f"{m['ct_hdp_iter39_vs_document']:.3g} max abs", "the printed \"CARE\" matrix"],
+        ["`care_vs_document_ct_hdp` (scipy CARE)", f"{m['care_vs_document_ct_hdp']:.2g} max abs",
+         "the printed CT-HDP P, to 4 digits"],
+        [f"`dt_adhdp_rel_err` (Q-learning value scheme, 0.01 s, {m['dt_adhdp_updates']} "
+         "updates, cost (x'Qx + u'Ru) dt)",
+         f"{m['dt_adhdp_rel_err']:.2g} vs the DARE ({m['dt_adhdp_rel_err_vs_care']:.2g} vs "
+         "the CARE)", "document: converged after 400 updates"],
+        ["`kleinman_iters` (to 1e-9, from K0 = 0)", m["kleinman_iters"], "-"],
+        [f"`q_learning_rel_err` (Bradtke's policy scheme, 0.1 s, {m['q_learning_samples']} "
+         "transitions)", f"{m['q_learning_rel_err']:.2g} vs the DARE", "-"],
+        [f"`hinf_rel_err` (H-inf Q-learning, F-16, gamma = 1, {m['hinf_updates']} updates)",
+         f"{m['hinf_rel_err']:.2g} vs the augmented DARE", "SPEC's P to 4 decimals"],
+    ]
+    return {"results": markdown_table(["metric", "ours", "document / reference"], rows,
+                                      "Relative errors are Frobenius norms of P.")}
+
+
 EXPERIMENT = Experiment(
     name="adp-power-plant",
     summary="ADP (CT HDP / integral RL, DT ADHDP, Q-learning, Kleinman, H-inf Q-learning) "
@@ -179,5 +211,6 @@ EXPERIMENT = Experiment(
     settings={"ct_hdp_long_updates": 200},
     quick={"ct_hdp_long_updates": 120},
     compare=compare,
+    tables=docs_tables,
 )
 

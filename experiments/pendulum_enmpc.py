@@ -57,6 +57,7 @@ from plantlab.experiments.framework import (
     Result,
     SweepCase,
 )
+from plantlab.experiments.tables import markdown_table, record, versus
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.metrics import stat_percentiles
 from plantlab.plants.parallel import run_in_order
@@ -259,6 +260,48 @@ def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def docs_tables(folder: Path) -> dict[str, str]:
+    """``Experiment.tables``: docs/clf-nmpc.md's pendulum Tables 1-3 (blocks ``table1``,
+    ``table2``, ``table3``) and the optimisers' timing (``timing``)."""
+    metrics = record(folder)["metrics"]
+    rows = []
+    for row in metrics["table1"]:
+        case = row["case"]
+        cells = [(row[mode] or {}).get(name) for mode in ("paper_mode", "physics_mode")
+                 for name in ("ga_50x50", "cma_es")]
+        rows.append([f"{case['T']:g}", "(" + ", ".join(f"{v:g}" for v in case["x0"]) + ")",
+                     case["k"], f"{row['document']:g}",
+                     *(versus(v, row["document"]) for v in cells)])
+    blocks = {"table1": markdown_table(
+        ["T", "x0", "k", "document", "paper GA 50x50", "paper CMA-ES", "physics GA",
+         "physics CMA-ES"], rows, "Table 1: J to 20 s (difference to the document's J).")}
+
+    def runs(row: dict[str, Any]) -> list[str]:
+        return ["-" if row.get(col) is None else
+                f"{row[col]['cost']:.2f} / {row[col]['ms_median']:.0f}" for col in COLUMNS]
+
+    heads = ["paper J / ms median", "Euler plant J / ms", "physics J / ms"]
+    blocks["table2"] = markdown_table(
+        ["G/PS", "document", *heads],
+        [[f"G{r['case']['G']}/PS{r['case']['PS']}", f"{r['document']:g}", *runs(r)]
+         for r in metrics["table2"]],
+        "Table 2 (x0 = (-1, 2), T = 1.5, k = 1): J and median ms per optimisation.")
+    blocks["table3"] = markdown_table(
+        ["method", "T_I", "G/PS", "document s / J", *heads],
+        [[r["case"]["method"], f"{r['case']['T_I']:g}",
+          f"G{r['case']['G']}/PS{r['case']['PS']}",
+          f"{r['document']['s_per_optimisation']:g} / {r['document']['cost']:g}", *runs(r)]
+         for r in metrics["table3"]],
+        "Table 3 (x0 = (-1, 2), T = 1.5, k = 1): Primbs and GPMN-ENMPC with the same GA.")
+    blocks["timing"] = markdown_table(
+        ["optimiser", "ms median", "ms p99", "cost evaluations median"],
+        [[name, f"{ms:.2f}", f"{metrics['optimiser_ms_p99'][name]:.2f}",
+          f"{metrics['optimiser_evaluations_median'][name]:.0f}"]
+         for name, ms in metrics["optimiser_ms_median"].items()],
+        "Per optimisation over every run of the tables, all modes pooled.")
+    return blocks
+
+
 EXPERIMENT = Experiment(
     name="pendulum-enmpc",
     summary="GPMN-ENMPC on the inverted pendulum: Tables 1-3 (paper, Euler-plant and physics "
@@ -273,4 +316,5 @@ EXPERIMENT = Experiment(
                                              "cma_ms": 0.0},
                                "one cell of Table 1 in one mode: J, ms per optimisation")},
     compare=compare,
+    tables=docs_tables,
 )

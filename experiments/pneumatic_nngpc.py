@@ -34,6 +34,7 @@ from plantlab.experiments.framework import (
     Result,
     SweepCase,
 )
+from plantlab.experiments.tables import markdown_table, record
 from plantlab.identification.nnarx import Lags, NNARXModel
 from plantlab.identification.pipeline import collect_and_fit, identify
 from plantlab.plants.errors import PlantError
@@ -243,6 +244,51 @@ MC_RANGES = {"load_mass": (5.0, 20.0), "supply_pressure": (4.0e5, 7.0e5),
              "valve_area_per_volt": (1.4e-7, 2.6e-7)}
 """Ranges (uniform) of the Monte-Carlo draws: kg, Pa, m^2/V."""
 
+def docs_tables(folder: Path) -> dict[str, str]:
+    """``Experiment.tables``: docs/pneumatic-study.md's validation (block ``validation``,
+    §2) and closed-loop (``closed_loop``, §4) tables, beside SPEC's prototype and the
+    document."""
+    m = record(folder)["metrics"]
+    ident = m["identification"]
+    validation = markdown_table(["metric", "ours", "prototype (SPEC §1)"], [
+        ["one-step NRMSE", f"{m['one_step_nrmse']:.2g}", "0.0059"],
+        [f"{ident['k']}-step NRMSE", f"{m['k_step_nrmse']:.2g}", "0.039 (10 steps)"],
+        ["free-run simulation NRMSE", f"{m['simulation_nrmse']:.3g}",
+         "0.19-0.49 (not meaningful)"],
+        ["simulation inside the collection loop", f"{ident['loop_simulation_nrmse']:.2g}",
+         "0.032-0.037"],
+        ["residual autocorrelation inside the bound",
+         f"{100 * ident['residual_autocorr_inside_bounds']:.0f} % of lags", "-"],
+        ["input-residual cross-correlation inside the bound",
+         f"{100 * ident['cross_corr_inside_bounds']:.0f} % of lags", "-"],
+    ], f"Validation set, {ident['samples']} residuals; NRMSE = RMS(error) / std(y); "
+       f"correlation bound +/-{ident['correlation_bound']:.3g} (1.96 / sqrt(N)).")
+    steps = m["overshoot_pct_per_step"]
+    limits = m["limits"]
+    closed_loop = markdown_table(["metric", "ours", "document / prototype"], [
+        ["max overshoot over all steps",
+         f"{m['max_overshoot_pct']:.2g} % (step {steps.index(max(steps)) + 1} of "
+         f"{len(steps)}; median {float(np.median(steps)):.2g} %)", "\"little or no overshoot\""],
+        ["u range", f"{m['u_min']:.2f} .. {m['u_max']:.2f} V", "within -5..5"],
+        ["tracking RMSE", f"{m['tracking_rmse']:.4f} m",
+         "prototype: 0.058 m on its own step sequence"],
+        ["tracking RMSE with preview", f"{m['preview']['tracking_rmse']:.4f} m",
+         "prototype with preview: 0.03-0.04 m"],
+        ["solve time per sample, median / p99",
+         f"{m['solve_ms_median']:.2f} / {m['solve_ms_p99']:.2f} ms", "prototype: median 4.7 ms"],
+        ["iterations / evaluations per sample (mean), caps hit",
+         f"{m['iterations_mean']:.2f} / {m['evaluations_mean']:.2f}, {m['caps_hit']}", "-"],
+        ["limits inside vs clipping: total optimal cost",
+         f"{limits['cost_inside_sum']:.1f} vs {limits['cost_clip_sum']:.1f} (clipping "
+         f"costlier on {limits['samples_clip_costlier']} samples, by up to "
+         f"{limits['max_clip_excess']:.2g})", "the study clips"],
+        ["tracking RMSE, clipping", f"{limits['clip_tracking_rmse']:.4f} m", "-"],
+        ["the plant's PID on the same steps: RMSE, max overshoot",
+         f"{m['pid']['tracking_rmse']:.4f} m, {m['pid']['max_overshoot_pct']:.2g} %", "-"],
+    ], "The closed loop on MuJoCo (Fig. 3's steps), seed 0.")
+    return {"validation": validation, "closed_loop": closed_loop}
+
+
 EXPERIMENT = Experiment(
     name="pneumatic-nngpc",
     summary="the pneumatic servo study end to end: identify NNARX(4,4,1), drive it by NNGPC",
@@ -253,4 +299,5 @@ EXPERIMENT = Experiment(
               "levels": len(study.LEVELS), "video": True, "monte_carlo": 0, "workers": None},
     quick={"samples": 600, "restarts": 1, "sweep": (), "levels": 6},
     cases={"monte_carlo": MONTE_CARLO},
+    tables=docs_tables,
 )
