@@ -90,7 +90,7 @@ def test_report_refuses_bad_sources_and_writes_nothing(sources, tmp_path):
 
 
 REPORTS = sorted(p.parent for p in (DOCS / "reports").glob("*/metrics.json"))
-MARKER = re.compile(r"<!-- report: docs/reports/([\w-]+)#([\w-]+) -->")
+MARKER = re.compile(r"^<!-- report: docs/reports/([\w-]+)#([\w-]+) -->$", re.M)
 
 
 @pytest.mark.parametrize("folder", REPORTS, ids=[f.name for f in REPORTS])
