@@ -93,3 +93,14 @@ class ControlAffineModel:
             raise PlantError(f"model states {', '.join(missing)} are not among the outputs "
                              f"{', '.join(outputs)}")
         return np.array([outputs.index(name) for name in self.state_names])
+
+
+def linear_model(a: np.ndarray, b: np.ndarray, description: str = "linear"
+                 ) -> ControlAffineModel:
+    """``x' = A x + B u`` as a batch-first :class:`ControlAffineModel` (states ``x1..``,
+    inputs ``u1..``)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return ControlAffineModel(lambda x: x @ a.T,
+                              lambda x: np.broadcast_to(b, np.shape(x)[:-1] + b.shape),
+                              tuple(f"x{i + 1}" for i in range(a.shape[0])),
+                              tuple(f"u{i + 1}" for i in range(b.shape[1])), description)

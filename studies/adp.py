@@ -15,11 +15,15 @@ import numpy as np
 import scipy.linalg
 
 from plantlab.plants.linear import LinearPlant
+from plantlab.plants.nominal import ControlAffineModel
 
 POWER_PLANT_A = np.array([[-0.0665, 8.0, 0.0, 0.0], [0.0, -3.663, 3.663, 0.0],
                           [-6.86, 0.0, -13.736, -13.736], [0.6, 0.0, 0.0, 0.0]])
 POWER_PLANT_B = np.array([[0.0], [0.0], [13.736], [0.0]])
 """Power-plant model of SPEC §4 (Wang, Zhou & Wen 1993)."""
+POWER_PLANT_E = np.array([[-8.0], [0.0], [0.0], [0.0]])
+"""Its load disturbance input (ours, for the CT game): the load change enters the frequency
+deviation ``x1`` with ``-Kp/Tp``, the negative of the generator's ``A[0, 1] = Kp/Tp``."""
 Q, R = np.eye(4), np.eye(1)
 X0 = np.array([1.0, 0.5, -0.5, 0.2])
 """Initial state of the CT-HDP trajectory (ours)."""
@@ -62,9 +66,57 @@ def f16_short_period(**kwargs: Any) -> LinearPlant:
     return LinearPlant(F16_A, F16_B, F16_E, dt=0.1, continuous=False, name="f16", **kwargs)
 
 
+HJI_GAMMA = 8.0
+"""The attenuation level of :func:`hji_example`."""
+
+
+def hji_example(gamma: float = HJI_GAMMA) -> dict[str, Any]:
+    """A nonlinear CT game with a closed-form value, built by the converse-HJI method
+    (as Nevistić & Primbs do for the HJB; the form of Vamvoudakis & Lewis's game
+    examples): ``x1' = -x1 + x2``, ``x2' = -x1^3 - x2 + x2 c^2/4 - x2 s^2/(4 gamma^2) + c u
+    + s d`` with ``c = cos(2 x1) + 2``, ``s = sin(4 x1^2) + 2``, ``q(x) = x1^4 + x2^2``,
+    ``R = 1``: its HJI equation is solved by ``V*(x) = x1^4/4 + x2^2/2``, with
+    ``u* = -c x2 / 2`` and ``d* = s x2 / (2 gamma^2)``.
+
+    Returns
+    -------
+    dict
+        ``model`` (ControlAffineModel, batch-first), ``disturbance`` (``k(x)``), ``q``
+        (``q(x)`` on ``(K, 2)``), ``value`` (``V*`` on ``(..., 2)``), ``gamma``.
+    """
+    def c(x: np.ndarray) -> np.ndarray:
+        return np.cos(2.0 * x[..., 0]) + 2.0
+
+    def s(x: np.ndarray) -> np.ndarray:
+        return np.sin(4.0 * x[..., 0] ** 2) + 2.0
+
+    def column(values: np.ndarray) -> np.ndarray:  # (...,) -> (..., 2, 1), first row zero
+        return np.stack([np.zeros_like(values), values], axis=-1)[..., None]
+
+    def f(x: np.ndarray) -> np.ndarray:
+        x1, x2 = x[..., 0], x[..., 1]
+        return np.stack([-x1 + x2, -x1**3 - x2 + 0.25 * x2 * c(x) ** 2
+                         - 0.25 * x2 * s(x) ** 2 / gamma**2], axis=-1)
+
+    return {"model": ControlAffineModel(f, lambda x: column(c(x)), ("x1", "x2"), ("u",),
+                                        "converse-HJI game example"),
+            "disturbance": lambda x: column(s(x)),
+            "q": lambda x: x[..., 0] ** 4 + x[..., 1] ** 2,
+            "value": lambda x: 0.25 * x[..., 0] ** 4 + 0.5 * x[..., 1] ** 2,
+            "gamma": gamma}
+
+
 def care() -> np.ndarray:
     """scipy's CARE solution for the power plant, the reference of every CT method."""
     return scipy.linalg.solve_continuous_are(POWER_PLANT_A, POWER_PLANT_B, Q, R)
+
+
+def ct_game_riccati(gamma: float) -> np.ndarray:
+    """The power plant's CT game Riccati solution under the load disturbance: scipy's CARE
+    with inputs ``[B, E]`` and the indefinite weight ``diag(R, -gamma^2)``."""
+    return scipy.linalg.solve_continuous_are(POWER_PLANT_A,
+                                             np.hstack([POWER_PLANT_B, POWER_PLANT_E]), Q,
+                                             np.diag([1.0, -gamma**2]))
 
 
 def game_riccati(gamma: float = F16_GAMMA) -> np.ndarray:

@@ -118,6 +118,26 @@ class RecursiveLeastSquares:
         return self.w
 
 
+def bisect_gamma(feasible: Callable[[float], bool], rtol: float, gamma_max: float) -> float:
+    """Smallest feasible attenuation level: doubling from 1 until ``feasible``, then
+    bisection to a bracket of relative width ``rtol``; returns its upper (feasible) end.
+
+    Raises
+    ------
+    ADPError
+        If no gamma up to ``gamma_max`` is feasible.
+    """
+    lo, hi = 0.0, 1.0
+    while not feasible(hi):
+        lo, hi = hi, 2.0 * hi
+        if hi > gamma_max:
+            raise ADPError(f"no gamma up to {gamma_max:g} is feasible (gives a saddle point)")
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
+    return hi
+
+
 def value_kernel(h: np.ndarray, n: int) -> np.ndarray:
     """``P = H_xx - H_xu H_uu^-1 H_ux`` of a Q-function kernel ``H`` on ``z = [x; u]``.
 

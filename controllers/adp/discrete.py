@@ -13,6 +13,8 @@ gain ``u = -K x``, ``K = (R + B'PB)^-1 B'PA``. Every algorithm below converges t
   only (the drift ``A x`` is read off the data); no K0.
 * :func:`q_learning`: ADHDP = Q-learning. Needs no model, only ``step(x, u)``; no K0 for
   the value scheme, a stabilising K0 for the policy scheme.
+* :func:`ad_dhp`: AD-DHP, a critic of the Q-function's gradients. Needs only ``step(x, u)``
+  (the Jacobian it back-propagates through is fitted to the transitions); no K0.
 
 The data-based methods draw states ``x_k ~ N(0, x_scale^2 I)`` (exploring starts: the
 ``step`` function may be started anywhere) and record one transition
@@ -483,5 +485,80 @@ def q_learning(step: StepFunction, n: int, m: int, q: Any, r: Any, k0: Any = Non
         h_new = symmetric_from_weights(w, nz)
         converged, h, j = _done(history, h_new, h, tol), h_new, j + 1
         k = _q_gain(h, n)
+    p = h[:n, :n] - h[:n, n:] @ k
+    return ADPResult(0.5 * (p + p.T), k, history, j, converged, h=h, samples=count * j)
+
+
+def ad_dhp(step: StepFunction, n: int, m: int, q: Any, r: Any, probing: float = 1.0,
+           samples_per_iteration: int | None = None, max_iter: int = 100_000,
+           seed: int | None = 0, x_scale: float = 1.0, tol: float = 1e-12) -> ADPResult:
+    """Action-dependent DHP (Werbos; Prokhorov & Wunsch): a critic of the gradients of
+    the Q-function, ``lambda(z) = dQ/dz = W z`` with ``z = [x; u]`` (``W = 2H``).
+
+    Iteration ``j`` draws states ``x_k`` and inputs ``u_k = -K_j x_k + probing * e_k``,
+    measures ``x_{k+1} = step(x_k, u_k)`` and fits ``W_{j+1}`` by least squares to the
+    back-propagated gradients
+    ``dQ/dz_k = 2 diag(Q, R) z_k + [A B]' (W_j z_{k+1})_x``, ``z_{k+1} = [x_{k+1};
+    -K_j x_{k+1}]`` (the term through ``du_{k+1}/dx_{k+1}`` vanishes at the greedy action,
+    where ``dQ/du = 0``); the policy is ``K = W_uu^-1 W_ux``. The back-propagation needs
+    the plant's Jacobian ``dx_{k+1}/dz_k = [A B]``: as in Werbos' scheme it comes from a
+    model fitted to the same transitions (here by least squares, exact for a linear
+    plant), never from the true ``A``, ``B``. From ``W_0 = 0`` it is value iteration on the
+    Q-function, like :func:`q_learning`'s value scheme, with ``n + m`` targets per
+    transition instead of one.
+
+    Parameters
+    ----------
+    step : callable
+        ``step(x, u) -> x_next`` (:func:`plant_step`, :func:`linear_step`).
+    n, m : int
+        State and input dimensions.
+    q, r :
+        Cost weights.
+    probing : float
+        Standard deviation of the probing noise (> 0: the model fit needs it).
+    samples_per_iteration : int, optional
+        Transitions per iteration (default ``2 (n + m)``).
+    max_iter : int
+    seed : int, optional
+    x_scale : float
+        Standard deviation of the sampled states.
+    tol : float
+        Stop when ``||W_{j+1} - W_j||_F <= tol ||W_{j+1}||_F``.
+
+    Returns
+    -------
+    ADPResult
+        ``h = W / 2`` (symmetrised), ``p = min_u`` of it, the greedy ``k``; the history
+        holds ``W``.
+
+    Raises
+    ------
+    ADPError
+        Rank-deficient data (no probing, too few samples), an ``H_uu`` that is not
+        positive definite, bad shapes or weights.
+    """
+    q, r = cost_weights(q, r, n, m)
+    _check_iteration(tol, max_iter)
+    if probing <= 0:
+        raise ADPError("AD-DHP needs probing noise > 0 (the model fit and the critic's "
+                       "u-gradient need inputs independent of the state)")
+    nz = n + m
+    count = _samples(samples_per_iteration, nz)
+    weights = scipy.linalg.block_diag(q, r)
+    rng = np.random.default_rng(seed)
+    w, k = np.zeros((nz, nz)), np.zeros((m, n))
+    history, converged, j = IterateHistory(), False, 0
+    while not converged and j < max_iter:
+        x = x_scale * rng.standard_normal((count, n))
+        u = -x @ k.T + probing * rng.standard_normal((count, m))
+        x_next = _transitions(step, x, u)
+        z, z_next = np.hstack([x, u]), np.hstack([x_next, -x_next @ k.T])
+        jacobian = least_squares(z, x_next, "AD-DHP model").T  # [A B], n x (n + m)
+        target = 2 * z @ weights + (z_next @ w.T)[:, :n] @ jacobian
+        w_new = least_squares(z, target, "AD-DHP critic").T
+        converged, w, j = _done(history, w_new, w, tol), w_new, j + 1
+        k = _q_gain(0.5 * w, n)
+    h = 0.25 * (w + w.T)
     p = h[:n, :n] - h[:n, n:] @ k
     return ADPResult(0.5 * (p + p.T), k, history, j, converged, h=h, samples=count * j)

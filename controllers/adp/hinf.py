@@ -9,7 +9,10 @@ over ``u``, max over ``w``) gives the game Riccati update
 The saddle point exists while ``H_ww`` (``E'PE - gamma^2 I``) is negative definite.
 
 * :func:`game_value_iteration` -- game HDP from ``P0 = 0`` with the model (A, B, E).
-* :func:`minimum_gamma` -- bisection on whether that iteration succeeds.
+* :func:`game_policy_iteration` -- the same game by policy iteration from a stabilising
+  pair (a Lyapunov solve per step).
+* :func:`game_dhp` -- game DHP: a costate critic ``lambda = W x`` instead of the value.
+* :func:`minimum_gamma` -- bisection on whether the value iteration succeeds.
 * :func:`hinf_q_learning` -- the model-free version: ``H`` itself is fitted by least squares
   on a quadratic basis of ``z`` from measured transitions with both players probing.
 """
@@ -26,6 +29,7 @@ import scipy.linalg
 from plantlab.controllers.adp.basis import (
     ADPError,
     IterateHistory,
+    bisect_gamma,
     cost_weights,
     least_squares,
     quadratic_basis,
@@ -189,6 +193,116 @@ def game_value_iteration(a: Any, b: Any, e: Any, q: Any, r: Any, gamma: float,
     return GameResult(p, k, l, history, True)
 
 
+def game_policy_iteration(a: Any, b: Any, e: Any, q: Any, r: Any, gamma: float,
+                          k0: Any = None, l0: Any = None, tol: float = 1e-13,
+                          max_iter: int = 100) -> GameResult:
+    """Model-based DT game policy iteration (Al-Tamimi, Lewis & Abu-Khalaf) from a
+    stabilising pair: a Lyapunov solve per iteration, then both players' gains.
+
+    Evaluation: ``P_j = A_j' P_j A_j + Q + K_j'R K_j - gamma^2 L_j'L_j`` with
+    ``A_j = A - B K_j - E L_j`` (:func:`scipy.linalg.solve_discrete_lyapunov`);
+    improvement: ``[K_{j+1}; L_{j+1}]``, the saddle-point gains of ``H(P_j)``
+    (:func:`saddle`). Unlike :func:`game_value_iteration` (from ``P0 = 0``, no stabilising
+    policy) it needs ``A - B K0 - E L0`` stable, and converges in a few iterations.
+
+    Parameters
+    ----------
+    a, b, e, q, r, gamma :
+        As for :func:`game_value_iteration`.
+    k0, l0 : array_like, optional
+        Initial gains (m x n, q x n), ``u = -K x``, ``w = -L x``; default zero.
+    tol, max_iter :
+        Stop when ``||P_{j+1} - P_j||_F <= tol ||P_{j+1}||_F``.
+
+    Raises
+    ------
+    ADPError
+        If a pair is not stabilising (``A - B K - E L`` has spectral radius >= 1), a
+        kernel has no saddle point (gamma below the achievable level), or the iteration
+        does not converge in ``max_iter``.
+    """
+    a, g, q, rbar, m = _game(a, b, e, q, r, gamma)
+    n, nw = a.shape[0], g.shape[1] - m
+    gains = np.vstack([np.zeros((m, n)) if k0 is None else as_matrix(k0, (m, n), "K0"),
+                       np.zeros((nw, n)) if l0 is None else as_matrix(l0, (nw, n), "L0")])
+    p, history = np.zeros((n, n)), IterateHistory()
+    for j in range(max_iter):
+        closed = a - g @ gains
+        rho = spectral_radius(closed)
+        if rho >= 1:
+            why = ("game policy iteration needs a stabilising pair" if j == 0 else
+                   "an improved pair destabilises when gamma is below the achievable level "
+                   "(see minimum_gamma)")
+            raise ADPError(f"gamma = {gamma:.6g}: {'(K0, L0)' if j == 0 else f'(K_{j}, L_{j})'} "
+                           f"is not stabilising: spectral radius of A - B K - E L is "
+                           f"{rho:.6g} >= 1; {why}")
+        p_new = symmetrise(scipy.linalg.solve_discrete_lyapunov(
+            closed.T, q + gains.T @ rbar @ gains))
+        change = _relative_change(p_new, p)
+        history.append(p_new, change, j + 1)
+        try:
+            _, k, l = saddle(game_kernel(a, g, q, rbar, p_new), n, m)
+        except ADPError as err:
+            raise ADPError(f"gamma = {gamma:.6g}: game policy iteration {j + 1}: {err}") from err
+        p, gains = p_new, np.vstack([k, l])
+        if change <= tol:
+            return GameResult(p, k, l, history, True)
+    raise ADPError(f"gamma = {gamma:.6g}: game policy iteration did not converge in "
+                   f"{max_iter} iterations")
+
+
+def game_dhp(a: Any, b: Any, e: Any, q: Any, r: Any, gamma: float, samples: int | None = None,
+             x_scale: float = 1.0, seed: int | None = 0, tol: float = 1e-12,
+             max_iter: int = 100_000) -> GameResult:
+    """DT game DHP: a linear costate critic ``lambda(x) = W x`` (``W = 2P``) for the game.
+
+    Each iteration takes both players' saddle-point actions of the current critic,
+    ``[K; L]`` from ``H(W/2)`` (:func:`saddle`), and fits ``W_{j+1}`` by least squares
+    over ``samples`` states to the back-propagated costates
+    ``2 Q x_k + A' W_j x_{k+1}``, ``x_{k+1} = (A - B K - E L) x_k`` (the terms through
+    ``du/dx`` and ``dw/dx`` vanish at the saddle point, where ``dQ/du = dQ/dw = 0``).
+    Model-based (``A`` back-propagates the costate, ``B``, ``E`` give the actions); from
+    ``W0 = 0``, equivalent to :func:`game_value_iteration`.
+
+    Parameters
+    ----------
+    a, b, e, q, r, gamma :
+        As for :func:`game_value_iteration`.
+    samples : int, optional
+        Critic training states (default ``2 n``; at least ``n``).
+    x_scale : float
+        Standard deviation of the training states.
+    seed : int, optional
+    tol, max_iter :
+        Stop when ``||W_{j+1} - W_j||_F <= tol ||W_{j+1}||_F``.
+
+    Returns
+    -------
+    GameResult
+        ``p = W / 2``; ``history`` holds ``W_j``.
+    """
+    a, g, q, rbar, m = _game(a, b, e, q, r, gamma)
+    n = a.shape[0]
+    x = x_scale * np.random.default_rng(seed).standard_normal(
+        (2 * n if samples is None else int(samples), n))
+    w, history = np.zeros((n, n)), IterateHistory()
+    for j in range(max_iter):
+        try:
+            _, k, l = saddle(game_kernel(a, g, q, rbar, 0.5 * w), n, m)
+        except ADPError as err:
+            raise ADPError(f"gamma = {gamma:.6g}: game DHP iteration {j + 1}: {err}") from err
+        x_next = x @ (a - g @ np.vstack([k, l])).T
+        w_new = least_squares(x, 2 * x @ q + x_next @ w.T @ a, "game DHP critic").T
+        change = _relative_change(w_new, w)
+        history.append(w_new, change, j + 1)
+        w = w_new
+        if change <= tol:
+            p = symmetrise(0.5 * w)
+            _, k, l = saddle(game_kernel(a, g, q, rbar, p), n, m)
+            return GameResult(p, k, l, history, True)
+    raise ADPError(f"gamma = {gamma:.6g}: game DHP did not converge in {max_iter} iterations")
+
+
 def minimum_gamma(a: Any, b: Any, e: Any, q: Any, r: Any, rtol: float = 1e-4,
                   gamma_max: float = 1e6, max_iter: int = 20_000) -> float:
     """Smallest gamma for which :func:`game_value_iteration` succeeds, by bisection.
@@ -222,15 +336,7 @@ def minimum_gamma(a: Any, b: Any, e: Any, q: Any, r: Any, rtol: float = 1e-4,
             return False
         return True
 
-    lo, hi = 0.0, 1.0
-    while not feasible(hi):
-        lo, hi = hi, 2.0 * hi
-        if hi > gamma_max:
-            raise ADPError(f"no gamma up to {gamma_max:g} gives a saddle point")
-    while hi - lo > rtol * hi:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
-    return hi
+    return bisect_gamma(feasible, rtol, gamma_max)
 
 
 def hinf_q_learning(step: Callable[[np.ndarray, np.ndarray], np.ndarray], x0: Any, m: int,

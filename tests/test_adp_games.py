@@ -1,0 +1,179 @@
+"""The rest of the Lewis ADP games (issue #16): CT H-infinity policy iteration on the HJI
+equation, DT game policy iteration and game DHP, AD-DHP, each against an exact solution."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from plantlab.controllers.adp.basis import ADPError, symmetric_from_weights
+from plantlab.controllers.adp.discrete import ad_dhp, linear_step, q_learning
+from plantlab.controllers.adp.hinf import game_dhp, game_policy_iteration, game_value_iteration
+from plantlab.controllers.adp.hji import hji_minimum_gamma, hji_policy_iteration
+from plantlab.controllers.adp.nonlinear import polynomial_basis
+from plantlab.plants.integrators import zoh
+from plantlab.plants.nominal import linear_model
+from plantlab.studies.adp import (
+    F16_A,
+    F16_B,
+    F16_E,
+    POWER_PLANT_A,
+    POWER_PLANT_B,
+    POWER_PLANT_E,
+    ct_game_riccati,
+    game_riccati,
+    hji_example,
+)
+
+Q3, Q4, R1 = np.eye(3), np.eye(4), np.eye(1)
+PLANT = linear_model(POWER_PLANT_A, POWER_PLANT_B)
+
+
+def rel(x, ref):
+    return np.linalg.norm(x - ref) / np.linalg.norm(ref)
+
+
+def load(x):
+    return np.broadcast_to(POWER_PLANT_E, np.shape(x)[:-1] + POWER_PLANT_E.shape)
+
+
+def lqr_gain():
+    p = scipy.linalg.solve_continuous_are(POWER_PLANT_A, POWER_PLANT_B, Q4, R1)
+    return POWER_PLANT_B.T @ p
+
+
+def hinf_norm_below(a_cl, e, c, gamma):
+    """Bounded real lemma: for a Hurwitz ``a_cl``, ``||c (sI - a_cl)^-1 e||_inf < gamma``
+    iff the Hamiltonian has no eigenvalue on the imaginary axis."""
+    assert np.linalg.eigvals(a_cl).real.max() < 0
+    ham = np.block([[a_cl, e @ e.T / gamma**2], [-c.T @ c, -a_cl.T]])
+    return np.abs(np.linalg.eigvals(ham).real).min() > 1e-9
+
+
+# ------------------------------------------------------------------------- CT: the HJI
+@pytest.mark.parametrize("gamma", [20.0, 4.0])
+def test_hji_policy_iteration_is_the_game_care_on_a_linear_plant(gamma):
+    """With a quadratic basis the value equation is exact: the limit is scipy's game CARE
+    (inputs [B E], weight diag(R, -gamma^2)) to 1e-8, from the LQR control."""
+    k = lqr_gain()
+    res = hji_policy_iteration(PLANT, load, Q4, R1, gamma, polynomial_basis(4, 2), 1.0,
+                               lambda x: -k @ x, samples=100, inner=500)
+    assert res.converged
+    assert rel(symmetric_from_weights(res.weights, 4), ct_game_riccati(gamma)) < 1e-8
+    x = np.array([0.3, -0.2, 0.1, 0.4])
+    p = ct_game_riccati(gamma)
+    np.testing.assert_allclose(res.policy(x), -POWER_PLANT_B.T @ p @ x, rtol=1e-7)
+    np.testing.assert_allclose(res.worst_disturbance(x), POWER_PLANT_E.T @ p @ x / gamma**2,
+                               rtol=1e-7)
+    assert len({j for j in res.history.times}) > 1  # outer iterations recorded
+
+
+def test_hji_policy_iteration_refuses_a_control_with_too_large_a_gain():
+    """The LQR's L2 gain from the load is 3.76: below it the inner loop from u0 has no
+    admissible value."""
+    k = lqr_gain()
+    with pytest.raises(ADPError, match="not admissible"):
+        hji_policy_iteration(PLANT, load, Q4, R1, 3.0, polynomial_basis(4, 2), 1.0,
+                             lambda x: -k @ x, samples=100)
+
+
+def test_hji_minimum_gamma_approaches_the_riccati_bound_from_above():
+    """The smallest gamma with a stabilising game CARE solution (scipy, bisection) is
+    2.5228; the continuation reaches within 5 % from above, and its control keeps the
+    closed loop's H-infinity norm from the load to [x; u] below the gamma it reports."""
+    def riccati_feasible(gamma):
+        try:
+            p = ct_game_riccati(gamma)
+        except (np.linalg.LinAlgError, ValueError):
+            return False
+        g = np.hstack([POWER_PLANT_B, -POWER_PLANT_E / gamma**2])
+        closed = POWER_PLANT_A - g @ np.vstack([POWER_PLANT_B.T, POWER_PLANT_E.T]) @ p
+        return np.linalg.eigvals(closed).real.max() < 0 and np.linalg.eigvalsh(p).min() > 0
+
+    lo, hi = 1.0, 4.0
+    while hi - lo > 1e-6:
+        lo, hi = (lo, 0.5 * (lo + hi)) if riccati_feasible(0.5 * (lo + hi)) else (
+            0.5 * (lo + hi), hi)
+    k = lqr_gain()
+    gamma, res = hji_minimum_gamma(PLANT, load, Q4, R1, polynomial_basis(4, 2), 1.0,
+                                   lambda x: -k @ x, rtol=1e-3, samples=100, inner=5000)
+    assert hi < gamma < 1.05 * hi
+    gain = POWER_PLANT_B.T @ symmetric_from_weights(res.weights, 4)
+    c = np.vstack([Q4, -gain])
+    assert hinf_norm_below(POWER_PLANT_A - POWER_PLANT_B @ gain, POWER_PLANT_E, c, gamma)
+    assert not hinf_norm_below(POWER_PLANT_A - POWER_PLANT_B @ gain, POWER_PLANT_E, c,
+                               0.999 * hi)
+
+
+def test_hji_policy_iteration_finds_the_closed_form_value_of_a_nonlinear_game():
+    """The converse-HJI example: V* = x1^4/4 + x2^2/2 lies in the degree-4 basis and the
+    iteration from u0 = -x1 - 3 x2 reaches its weights to 1e-10 (the HJI residual of V*
+    itself is zero to rounding, checked independently here)."""
+    ex = hji_example()
+    gamma = ex["gamma"]
+    x = np.random.default_rng(3).uniform(-1, 1, (200, 2))
+    vx = np.stack([x[:, 0] ** 3, x[:, 1]], axis=1)
+    gx, kx = ex["model"].g(x)[..., 0], ex["disturbance"](x)[..., 0]
+    hji = (ex["q"](x) + np.sum(vx * ex["model"].f(x), axis=1)
+           - 0.25 * np.sum(vx * gx, axis=1) ** 2 + np.sum(vx * kx, axis=1) ** 2 / (4 * gamma**2))
+    assert np.abs(hji).max() < 1e-12
+    basis = polynomial_basis(2, 4)
+    res = hji_policy_iteration(ex["model"], ex["disturbance"], ex["q"], 1.0, gamma, basis, 1.0,
+                               lambda s: np.array([-s[0] - 3 * s[1]]), samples=400)
+    assert res.converged
+    np.testing.assert_allclose(res.value(x), ex["value"](x), atol=1e-10)
+    np.testing.assert_allclose(res.policy(x)[:, 0], -0.5 * gx[:, 1] * x[:, 1], atol=1e-9)
+
+
+def test_hji_policy_iteration_checks_its_arguments():
+    k = lqr_gain()
+    args = (PLANT, load, Q4, R1)
+    with pytest.raises(ADPError, match="gamma"):
+        hji_policy_iteration(*args, 0.0, polynomial_basis(4, 2), 1.0, lambda x: -k @ x)
+    with pytest.raises(ADPError, match="disturbance matrix"):
+        hji_policy_iteration(PLANT, lambda x: np.ones((len(x), 3, 1)), Q4, R1, 10.0,
+                             polynomial_basis(4, 2), 1.0, lambda x: -k @ x)
+    with pytest.raises(ADPError, match="outer and inner"):
+        hji_policy_iteration(*args, 10.0, polynomial_basis(4, 2), 1.0, lambda x: -k @ x,
+                             inner=0)
+
+
+# ------------------------------------------------------------------------- DT games
+@pytest.mark.parametrize("method", [game_policy_iteration, game_dhp, game_value_iteration])
+def test_dt_game_methods_reach_the_augmented_dare(method):
+    """F-16, gamma = 1: every game method's P to the augmented DARE (scipy) to 1e-8."""
+    res = method(F16_A, F16_B, F16_E, Q3, R1, 1.0)
+    assert res.converged and rel(res.p, game_riccati(1.0)) < 1e-8
+    p = game_riccati(1.0)
+    g = np.hstack([F16_B, F16_E])
+    gains = np.linalg.solve(np.diag([1.0, -1.0]) + g.T @ p @ g, g.T @ p @ F16_A)
+    np.testing.assert_allclose(np.vstack([res.k, res.l]), gains, rtol=1e-6, atol=1e-9)
+
+
+def test_game_policy_iteration_is_newton_fast_and_needs_a_stabilising_pair():
+    """A handful of Lyapunov solves against hundreds of value iterations; an unstable
+    start is refused."""
+    pi = game_policy_iteration(F16_A, F16_B, F16_E, Q3, R1, 1.0)
+    vi = game_value_iteration(F16_A, F16_B, F16_E, Q3, R1, 1.0)
+    assert len(pi.history) <= 8 < len(vi.history)
+    with pytest.raises(ADPError, match="not stabilising"):
+        game_policy_iteration(F16_A, F16_B, F16_E, Q3, R1, 1.0, k0=[[0.0, 0.0, -3.0]])
+    with pytest.raises(ADPError, match="below the achievable level"):  # gamma* = 0.3638
+        game_policy_iteration(F16_A, F16_B, F16_E, Q3, R1, 0.3)
+
+
+# ------------------------------------------------------------------------------ AD-DHP
+def test_ad_dhp_reaches_the_dare_from_data_with_fewer_transitions_than_q_learning():
+    """The power plant at 0.1 s: AD-DHP (gradient critic, Jacobian fitted to the data) to
+    the DARE to 1e-8, with (n + m) targets per transition instead of Q-learning's one."""
+    ad, bd = zoh(POWER_PLANT_A, POWER_PLANT_B, 0.1)
+    p = scipy.linalg.solve_discrete_are(ad, bd, Q4, R1)
+    res = ad_dhp(linear_step(ad, bd), 4, 1, Q4, R1, seed=1)
+    ql = q_learning(linear_step(ad, bd), 4, 1, Q4, R1, seed=1)
+    assert res.converged and rel(res.p, p) < 1e-8
+    np.testing.assert_allclose(res.k, np.linalg.solve(R1 + bd.T @ p @ bd, bd.T @ p @ ad),
+                               rtol=1e-7)
+    assert res.samples < ql.samples
+    with pytest.raises(ADPError, match="probing"):
+        ad_dhp(linear_step(ad, bd), 4, 1, Q4, R1, probing=0.0)
