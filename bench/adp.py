@@ -3,12 +3,15 @@
 Run ``python -m plantlab.bench.adp [--quick] [--json]``. Every algorithm solves the power plant of
 SPEC §4 (Q = I, R = 1): the continuous ones (Kleinman, model-based CT HDP with T = 0.1 s,
 integral RL) against scipy's CARE, the discrete ones (value iteration, Hewer, DHP,
-data-based HDP, Q-learning in both schemes) on the zero-order hold at 0.1 s against the
-DARE. Each is first run to find the first iterate within 1e-6 relative error
+data-based HDP, Q-learning in both schemes, AD-DHP) on the zero-order hold at 0.1 s against
+the DARE. Each is first run to find the first iterate within 1e-6 relative error
 (``||P - P*||_F / ||P*||_F``), then timed (best of the repeats) with exactly that many
 iterations. The peer is python-control's ``lqr`` (``control.lqr``) on the same continuous
 problem when ``import control`` works, else scipy's ``solve_continuous_are``.
 Model-free methods also report the samples (transitions or trajectory segments) used.
+The games (the F-16's DT game at gamma = 1 by value iteration, policy iteration and DHP; the
+power plant's CT game under its load at gamma = 5 by HJI policy iteration) run to their own
+convergence and are timed beside the scipy Riccati solve that gives their reference.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import scipy.linalg
 
 from plantlab.bench.common import emit, row
 from plantlab.bench.common import parser as bench_parser
-from plantlab.controllers.adp.basis import value_kernel
+from plantlab.controllers.adp.basis import symmetric_from_weights, value_kernel
 from plantlab.controllers.adp.continuous import (
     ct_hdp_model,
     integral_rl,
@@ -30,6 +33,7 @@ from plantlab.controllers.adp.continuous import (
     linear_simulator,
 )
 from plantlab.controllers.adp.discrete import (
+    ad_dhp,
     dhp,
     hdp_data,
     linear_step,
@@ -37,7 +41,12 @@ from plantlab.controllers.adp.discrete import (
     q_learning,
     value_iteration,
 )
+from plantlab.controllers.adp.hinf import game_dhp, game_policy_iteration, game_value_iteration
+from plantlab.controllers.adp.hji import hji_policy_iteration
+from plantlab.controllers.adp.nonlinear import polynomial_basis
 from plantlab.plants.integrators import zoh
+from plantlab.plants.nominal import linear_model
+from plantlab.studies.adp import F16_A, F16_B, F16_E, POWER_PLANT_E, ct_game_riccati, game_riccati
 from plantlab.studies.adp import POWER_PLANT_A as A
 from plantlab.studies.adp import POWER_PLANT_B as B
 
@@ -45,6 +54,8 @@ Q, R, TOL = np.eye(4), np.eye(1), 1e-6
 AD, BD = zoh(A, B, 0.1)
 K0 = np.zeros((1, 4))  # the open-loop plant is stable, so K = 0 stabilises
 X0 = np.array([1.0, 0.5, -0.5, 0.2])
+UNKNOWNS = {"q_learning": 15, "ad_dhp": 25}
+"""Unknowns per fit: H of [x; u] (15), AD-DHP's unsymmetric W (25), else P (10)."""
 
 
 def _q_kernel(h: np.ndarray) -> np.ndarray:
@@ -53,6 +64,10 @@ def _q_kernel(h: np.ndarray) -> np.ndarray:
 
 def _half(w: np.ndarray) -> np.ndarray:  # DHP's costate critic W = 2P
     return 0.5 * w
+
+
+def _gradient_kernel(w: np.ndarray) -> np.ndarray:  # AD-DHP's gradient critic W = 2H
+    return value_kernel(0.25 * (w + w.T), 4)
 
 
 def _algorithms() -> dict[str, tuple[Callable[[int], Any], str, Callable | None]]:
@@ -76,6 +91,31 @@ def _algorithms() -> dict[str, tuple[Callable[[int], Any], str, Callable | None]
                              "dare", _q_kernel),
         "q_learning_policy": (lambda n: q_learning(step, 4, 1, Q, R, k0=K0, scheme="policy",
                                                    max_iter=n, tol=1e-300), "dare", _q_kernel),
+        "ad_dhp": (lambda n: ad_dhp(step, 4, 1, Q, R, max_iter=n, tol=1e-300), "dare",
+                   _gradient_kernel),
+    }
+
+
+def _games() -> dict[str, tuple[Callable[[], Any], Callable[[], np.ndarray], str]]:
+    """name -> (run to the method's own convergence, exact reference, its solver's name):
+    the F-16 game (gamma = 1) and the power plant's CT game under its load (gamma = 5)."""
+    f16 = (F16_A, F16_B, F16_E, np.eye(3), 1.0, 1.0)
+    k_lqr = B.T @ scipy.linalg.solve_continuous_are(A, B, Q, R)
+
+    def load(x: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(POWER_PLANT_E, np.shape(x)[:-1] + POWER_PLANT_E.shape)
+
+    return {
+        "game_value_iteration": (lambda: game_value_iteration(*f16).p, game_riccati,
+                                 "scipy augmented DARE"),
+        "game_policy_iteration": (lambda: game_policy_iteration(*f16).p, game_riccati,
+                                  "scipy augmented DARE"),
+        "game_dhp": (lambda: game_dhp(*f16).p, game_riccati, "scipy augmented DARE"),
+        "hji_policy_iteration": (
+            lambda: symmetric_from_weights(hji_policy_iteration(
+                linear_model(A, B), load, Q, R, 5.0, polynomial_basis(4, 2), 1.0,
+                lambda x: -k_lqr @ x, samples=100, inner=500).weights, 4),
+            lambda: ct_game_riccati(5.0), "scipy game CARE"),
     }
 
 
@@ -119,7 +159,14 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
         samples = getattr(result, "samples", 0) or (15 * n if name == "integral_rl" else 0)
         if samples:
             rows.append(row(f"adp/{name}/samples_to_1e-6", samples, "samples", "unknowns",
-                            15 if name.startswith("q_learning") else 10))
+                            UNKNOWNS.get(name.split("_value")[0].split("_policy")[0], 10)))
+    for name, (solve, reference, solver) in _games().items():
+        seconds, p = _timed(solve, repeats)
+        ref_seconds, ref = _timed(reference, 20)
+        rows.append(row(f"adp/{name}/seconds", seconds, "s", solver, ref_seconds))
+        rows.append(row(f"adp/{name}/rel_err", float(np.linalg.norm(p - ref)
+                                                    / np.linalg.norm(ref)), "rel", "target",
+                        1e-8))
     kleinman_iters = next(r["value"] for r in rows
                           if r["name"] == "adp/kleinman/iterations_to_1e-6")
     for r in rows:

@@ -8,9 +8,13 @@
   document, with the per-step cost ``(x'Qx + u'Ru) dt`` so that its ``P`` approximates the
   continuous one; Q-learning (Bradtke's policy scheme) at 0.1 s to convergence.
 - Kleinman's policy iteration; the H-infinity Q-learning game on the discrete F-16 model.
+- Forward-in-time HDP against the backward Riccati recursion (the seeds' comparison): the
+  value iteration's iterate ``j`` is the optimal cost-to-go with ``j`` steps left, checked
+  against the finite-horizon LQ values solved in one stacked least-squares problem each.
 
 References are scipy's ``solve_continuous_are`` / ``solve_discrete_are`` (the augmented DARE
-for the game). Figures: the P entries P11, P13, P24, P44 over time like the document's.
+for the game). Figures: the P entries P11, P13, P24, P44 over time like the document's
+(``p_entries.png``) and ``hdp_vs_riccati.png``.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from plantlab.controllers.adp.continuous import (
     kleinman,
     linear_simulator,
 )
-from plantlab.controllers.adp.discrete import linear_step, q_learning
+from plantlab.controllers.adp.discrete import linear_step, q_learning, value_iteration
 from plantlab.controllers.adp.hinf import hinf_q_learning
 from plantlab.experiments.framework import Context, Experiment, Result
 from plantlab.experiments.tables import markdown_table, record
@@ -39,6 +43,7 @@ from plantlab.studies.adp import (
     CT_HDP,
     DOCUMENT_CARE,
     DOCUMENT_CT_HDP,
+    DOCUMENT_DT_ADHDP,
     F16_A,
     F16_B,
     F16_E,
@@ -91,6 +96,47 @@ def plot_p_entries(histories: dict[str, tuple[np.ndarray, IterateHistory]], p_st
     return path
 
 
+def finite_horizon_values(a: np.ndarray, b: np.ndarray, horizons: int) -> list[np.ndarray]:
+    """The optimal cost-to-go kernels of the finite-horizon LQ problems with ``1..horizons``
+    steps and no terminal cost, each from the stacked (batch) least-squares solution
+    ``min_U sum x_k'Qx_k + u_k'Ru_k`` over ``x = Phi x0 + Gamma U`` (no recursion): the
+    backward Riccati difference equation's ``P`` at ``horizons - j`` steps from the end."""
+    n, m = b.shape
+    values = []
+    for steps in range(1, horizons + 1):
+        phi = np.vstack([np.linalg.matrix_power(a, k) for k in range(steps)])
+        gamma = np.zeros((steps * n, steps * m))
+        for k in range(1, steps):
+            for i in range(k):
+                gamma[k * n:(k + 1) * n, i * m:(i + 1) * m] = \
+                    np.linalg.matrix_power(a, k - 1 - i) @ b
+        qbar, rbar = np.kron(np.eye(steps), Q), np.kron(np.eye(steps), R)
+        cross = gamma.T @ qbar @ phi
+        values.append(phi.T @ qbar @ phi
+                      - cross.T @ np.linalg.solve(gamma.T @ qbar @ gamma + rbar, cross))
+    return values
+
+
+def plot_forward_backward(forward: IterateHistory, backward: list[np.ndarray], path: Path
+                          ) -> Path:
+    """HDP's iterates forward in iteration against the backward Riccati recursion's values
+    against the time to go (the seeds' comparison)."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    steps = np.arange(1, len(backward) + 1)
+    stack = np.array(forward.iterates[:len(backward)])
+    for i, j in PLOTTED:
+        line, = ax.plot(steps, stack[:, i, j], lw=2.5, alpha=0.5,
+                        label=f"HDP iterate j, P({i + 1},{j + 1})")
+        ax.plot(steps, [p[i, j] for p in backward], "k:", lw=1.0)
+    ax.set_xlabel("HDP iteration j  /  steps to go N - k of the backward recursion")
+    ax.set_ylabel("P entry")
+    ax.set_title("Forward-in-time HDP (colour) = backward Riccati recursion (dotted), 0.1 s")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=100)
+
+
 def run(ctx: Context) -> Result:
     """Every method against its exact reference; ``p_entries.png``."""
     seed = ctx.seed
@@ -124,6 +170,11 @@ def run(ctx: Context) -> Result:
     game = hinf_q_learning(f16_step, game_plant["x"], 1, 1, np.eye(3), np.eye(1), gamma,
                            probing=0.1, seed=seed)
 
+    horizons = ctx["riccati_horizon"]
+    forward = value_iteration(ad1, bd1, Q, R, max_iter=horizons, tol=1e-300).history
+    backward = finite_horizon_values(ad1, bd1, horizons)
+    plot_forward_backward(forward, backward, ctx.out / "hdp_vs_riccati.png")
+
     metrics = {
         "ct_hdp_rel_err": rel_err(ct60.p, p_star),
         "ct_hdp_updates": len(ct60.history),
@@ -134,6 +185,13 @@ def run(ctx: Context) -> Result:
         "care_vs_document_ct_hdp": float(np.abs(p_star - DOCUMENT_CT_HDP).max()),
         "dt_adhdp_rel_err": rel_err(adhdp.p, p_dt),
         "dt_adhdp_rel_err_vs_care": rel_err(adhdp.p, p_star),
+        "dt_adhdp_vs_document": float(np.abs(adhdp.p - DOCUMENT_DT_ADHDP).max()),
+        "dare_vs_document_dt_adhdp": float(np.abs(p_dt - DOCUMENT_DT_ADHDP).max()),
+        "hdp_vs_backward_riccati_max_rel": float(max(
+            np.linalg.norm(f - b) / np.linalg.norm(b)
+            for f, b in zip(forward.iterates, backward, strict=False))),
+        "riccati_horizon": horizons,
+        "P_dt_adhdp": adhdp.p.tolist(),
         "dt_adhdp_updates": adhdp.iterations,
         "dt_adhdp_samples": adhdp.samples,
         "kleinman_iters": kleinman_iters,
@@ -152,17 +210,20 @@ def run(ctx: Context) -> Result:
                    p_star, ctx.out / "p_entries.png")
     return Result(metrics, {"ct_hdp_after_40_updates": DOCUMENT_CT_HDP.tolist(),
                             "printed_care": DOCUMENT_CARE.tolist(),
-                            "dt_adhdp": "P after 400 updates at 0.01 s"})
+                            "dt_adhdp_after_400_updates": DOCUMENT_DT_ADHDP.tolist()})
 
 
 def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
     """The power plant's P for a report, entry by entry (paper mode only: a linear model):
-    CT HDP after the document's 40 updates against its printed P, and the exact CARE
-    solution against its printed one."""
+    CT HDP after the document's 40 updates against its printed P, the exact CARE solution
+    against its printed one, and DT ADHDP after 400 updates against its printed P (upper
+    triangle)."""
     rows = []
     for label, ours, theirs in (("CT HDP P (60 s of updates)", "P_ct_hdp_60s",
                                  "ct_hdp_after_40_updates"),
-                                ("CARE P", "P_care", "printed_care")):
+                                ("CARE P", "P_care", "printed_care"),
+                                ("DT ADHDP P (400 updates)", "P_dt_adhdp",
+                                 "dt_adhdp_after_400_updates")):
         mine, document = record["metrics"][ours], record["paper"][theirs]
         for i, row in enumerate(document):
             for j in range(i, len(row)):
@@ -192,6 +253,11 @@ def docs_tables(folder: Path) -> dict[str, str]:
          "updates, cost (x'Qx + u'Ru) dt)",
          f"{m['dt_adhdp_rel_err']:.2g} vs the DARE ({m['dt_adhdp_rel_err_vs_care']:.2g} vs "
          "the CARE)", "document: converged after 400 updates"],
+        ["`dt_adhdp_vs_document` (the same P)", f"{m['dt_adhdp_vs_document']:.2g} max abs",
+         f"the printed DT ADHDP P (the DARE is {m['dare_vs_document_dt_adhdp']:.2g} from it)"],
+        [f"`hdp_vs_backward_riccati_max_rel` (HDP iterates 1..{m['riccati_horizon']}, 0.1 s)",
+         f"{m['hdp_vs_backward_riccati_max_rel']:.2g}",
+         "finite-horizon LQ values (stacked least squares)"],
         ["`kleinman_iters` (to 1e-9, from K0 = 0)", m["kleinman_iters"], "-"],
         [f"`q_learning_rel_err` (Bradtke's policy scheme, 0.1 s, {m['q_learning_samples']} "
          "transitions)", f"{m['q_learning_rel_err']:.2g} vs the DARE", "-"],
@@ -208,7 +274,7 @@ EXPERIMENT = Experiment(
             "against exact Riccati solutions",
     run=run,
     mode="paper",
-    settings={"ct_hdp_long_updates": 200},
+    settings={"ct_hdp_long_updates": 200, "riccati_horizon": 60},
     quick={"ct_hdp_long_updates": 120},
     compare=compare,
     tables=docs_tables,

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from plantlab.controllers.adp.basis import bisect_gamma
 from plantlab.plants.linear import LinearPlant
 from plantlab.plants.nominal import ControlAffineModel
 
@@ -33,6 +34,10 @@ DOCUMENT_CARE = np.array([[0.4750, 0.4766, 0.0601, 0.4751], [0.4766, 0.7831, 0.1
 DOCUMENT_CT_HDP = np.array([[0.4753, 0.4771, 0.0602, 0.4770], [0.4771, 0.7838, 0.1238, 0.3852],
                             [0.0602, 0.1238, 0.0513, 0.0302], [0.4770, 0.3852, 0.0302, 2.3462]])
 """The document's CT-HDP ``P`` after 40 updates (60 s)."""
+DOCUMENT_DT_ADHDP = np.array([[0.4802, 0.4768, 0.0603, 0.4754], [0.4768, 0.7887, 0.1239, 0.3834],
+                              [0.0603, 0.1239, 0.0567, 0.0300], [0.4754, 0.3843, 0.0300, 2.3433]])
+"""The document's DT ADHDP ``P`` after 400 updates at 0.01 s, as printed (not symmetric:
+entry (2, 4) reads 0.3834, entry (4, 2) 0.3843, a misprint of one of them)."""
 CT_HDP = {"T": 0.1, "sample_dt": 0.1, "segments_per_update": 15, "updates": 40}
 """The document's CT-HDP setting: samples every 0.1 s, an update every 1.5 s, 60 s."""
 ADHDP = {"dt": 0.01, "updates": 400}
@@ -117,6 +122,22 @@ def ct_game_riccati(gamma: float) -> np.ndarray:
     return scipy.linalg.solve_continuous_are(POWER_PLANT_A,
                                              np.hstack([POWER_PLANT_B, POWER_PLANT_E]), Q,
                                              np.diag([1.0, -gamma**2]))
+
+
+def ct_game_riccati_minimum_gamma(rtol: float = 1e-9) -> float:
+    """The smallest gamma with a stabilising, positive definite :func:`ct_game_riccati`
+    solution (bisection on scipy's CARE), the reference of the HJI continuation."""
+    def feasible(gamma: float) -> bool:
+        try:
+            p = ct_game_riccati(gamma)
+        except (np.linalg.LinAlgError, ValueError):
+            return False
+        gains = np.hstack([POWER_PLANT_B, -POWER_PLANT_E / gamma**2])
+        closed = POWER_PLANT_A - gains @ np.hstack([POWER_PLANT_B, POWER_PLANT_E]).T @ p
+        return bool(np.linalg.eigvals(closed).real.max() < 0
+                    and np.linalg.eigvalsh(0.5 * (p + p.T)).min() > 0)
+
+    return bisect_gamma(feasible, rtol, 1e6)
 
 
 def game_riccati(gamma: float = F16_GAMMA) -> np.ndarray:

@@ -22,6 +22,7 @@ from plantlab.studies.adp import (
     POWER_PLANT_B,
     POWER_PLANT_E,
     ct_game_riccati,
+    ct_game_riccati_minimum_gamma,
     game_riccati,
     hji_example,
 )
@@ -80,21 +81,11 @@ def test_hji_policy_iteration_refuses_a_control_with_too_large_a_gain():
 
 def test_hji_minimum_gamma_approaches_the_riccati_bound_from_above():
     """The smallest gamma with a stabilising game CARE solution (scipy, bisection) is
-    2.5228; the continuation reaches within 5 % from above, and its control keeps the
-    closed loop's H-infinity norm from the load to [x; u] below the gamma it reports."""
-    def riccati_feasible(gamma):
-        try:
-            p = ct_game_riccati(gamma)
-        except (np.linalg.LinAlgError, ValueError):
-            return False
-        g = np.hstack([POWER_PLANT_B, -POWER_PLANT_E / gamma**2])
-        closed = POWER_PLANT_A - g @ np.vstack([POWER_PLANT_B.T, POWER_PLANT_E.T]) @ p
-        return np.linalg.eigvals(closed).real.max() < 0 and np.linalg.eigvalsh(p).min() > 0
-
-    lo, hi = 1.0, 4.0
-    while hi - lo > 1e-6:
-        lo, hi = (lo, 0.5 * (lo + hi)) if riccati_feasible(0.5 * (lo + hi)) else (
-            0.5 * (lo + hi), hi)
+    2.5228; the continuation reaches within 5 % from above, its control keeps the closed
+    loop's H-infinity norm from the load to [x; u] below the gamma it reports, and no
+    control gets below the Riccati bound (the bounded real lemma, checked independently)."""
+    assert 2.52 < ct_game_riccati_minimum_gamma() < 2.53
+    hi = ct_game_riccati_minimum_gamma()
     k = lqr_gain()
     gamma, res = hji_minimum_gamma(PLANT, load, Q4, R1, polynomial_basis(4, 2), 1.0,
                                    lambda x: -k @ x, rtol=1e-3, samples=100, inner=5000)
@@ -177,3 +168,25 @@ def test_ad_dhp_reaches_the_dare_from_data_with_fewer_transitions_than_q_learnin
     assert res.samples < ql.samples
     with pytest.raises(ADPError, match="probing"):
         ad_dhp(linear_step(ad, bd), 4, 1, Q4, R1, probing=0.0)
+
+
+def test_adp_games_experiment(tmp_path):
+    """`plantlab run adp-games --quick`: every method within its tolerance of its exact
+    reference, the figure and the docs' table written."""
+    import json
+
+    from plantlab.cli import main
+
+    out = tmp_path / "games"
+    assert main(["run", "adp-games", "--quick", "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())["metrics"]
+    assert m["ct_game"]["hji_rel_err"] < 1e-8
+    assert m["ct_game"]["nonlinear_value_max_abs_err"] < 1e-10
+    ct = m["ct_game"]
+    assert ct["riccati_minimum_gamma"] < ct["hji_minimum_gamma_reached"] < 1.25 * ct[
+        "riccati_minimum_gamma"]
+    assert all(m["dt_game"][f"{name}_rel_err"] < 1e-8
+               for name in ("value_iteration", "policy_iteration", "dhp", "q_learning"))
+    assert m["ad_dhp"]["ad_dhp_rel_err"] < 1e-8
+    assert (out / "convergence.png").stat().st_size > 0
+    assert "| DT game policy iteration, F-16, gamma = 1 |" in (out / "tables.md").read_text()

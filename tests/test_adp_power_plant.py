@@ -28,4 +28,8 @@ def test_adp_power_plant_metrics(tmp_path):
     assert m["kleinman_iters"] <= 10
     assert m["q_learning_rel_err"] < 1e-10 and m["hinf_rel_err"] < 1e-6
     assert m["dt_adhdp_rel_err"] < 1e-2 and m["dt_adhdp_updates"] == 400
-    assert (out / "p_entries.png").exists()
+    # the seeds' DT ADHDP matrix: our 400th update is 10x closer to it than the DARE is
+    assert m["dt_adhdp_vs_document"] < 2e-3 < m["dare_vs_document_dt_adhdp"]
+    # forward-in-time HDP = the backward Riccati recursion (finite-horizon LQ, batch LS)
+    assert m["hdp_vs_backward_riccati_max_rel"] < 1e-12
+    assert (out / "p_entries.png").exists() and (out / "hdp_vs_riccati.png").exists()

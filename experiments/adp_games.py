@@ -1,0 +1,210 @@
+"""H-infinity games and the other ADP methods of the Lewis seeds beyond SPEC §4 (issue #16),
+each against an exact solution.
+
+- CT H-infinity control by policy iteration on the HJI equation (Abu-Khalaf & Lewis): the
+  power plant with its load disturbance (``studies.adp.POWER_PLANT_E``), a quadratic value
+  basis, from the LQR control, against scipy's game CARE; the smallest gamma it reaches by
+  continuation against the Riccati bound; the converse-HJI nonlinear game
+  (``studies.adp.hji_example``) against its closed-form value.
+- DT zero-sum game on the F-16 (gamma = 1): value iteration, policy iteration, game DHP and
+  H-infinity Q-learning against the augmented DARE.
+- AD-DHP on the power plant at 0.1 s against the DARE, beside Q-learning (ADHDP).
+
+Figure ``convergence.png``: the relative error of every method's iterates.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from plantlab.controllers.adp.basis import IterateHistory, symmetric_from_weights, value_kernel
+from plantlab.controllers.adp.discrete import ad_dhp, linear_step, q_learning
+from plantlab.controllers.adp.hinf import (
+    game_dhp,
+    game_policy_iteration,
+    game_value_iteration,
+    hinf_q_learning,
+)
+from plantlab.controllers.adp.hji import hji_minimum_gamma, hji_policy_iteration
+from plantlab.controllers.adp.nonlinear import polynomial_basis
+from plantlab.experiments.framework import Context, Experiment, Result
+from plantlab.experiments.tables import markdown_table, record
+from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.integrators import zoh
+from plantlab.plants.nominal import linear_model
+from plantlab.studies.adp import (
+    F16_A,
+    F16_B,
+    F16_E,
+    F16_GAMMA,
+    POWER_PLANT_A,
+    POWER_PLANT_B,
+    POWER_PLANT_E,
+    Q,
+    R,
+    ct_game_riccati,
+    ct_game_riccati_minimum_gamma,
+    f16_short_period,
+    game_riccati,
+    hji_example,
+)
+
+LABELS = {"value_iteration": "value iteration", "policy_iteration": "policy iteration",
+          "dhp": "DHP", "q_learning": "H-inf Q-learning", "ad_dhp": "AD-DHP",
+          "adhdp": "ADHDP (Q-learning)"}
+"""Method names in the table and the figure."""
+
+
+def _rel(p: np.ndarray, ref: np.ndarray) -> float:
+    return float(np.linalg.norm(p - ref) / np.linalg.norm(ref))
+
+
+def _load(x: np.ndarray) -> np.ndarray:
+    return np.broadcast_to(POWER_PLANT_E, np.shape(x)[:-1] + POWER_PLANT_E.shape)
+
+
+def ct_games(gamma: float, rtol: float, seed: int) -> tuple[dict[str, Any], IterateHistory]:
+    """The HJI policy iteration on the power plant and the nonlinear example."""
+    plant = linear_model(POWER_PLANT_A, POWER_PLANT_B, "power plant")
+    k_lqr = POWER_PLANT_B.T @ scipy.linalg.solve_continuous_are(POWER_PLANT_A, POWER_PLANT_B,
+                                                                 Q, R)
+    basis = polynomial_basis(4, 2)
+    res = hji_policy_iteration(plant, _load, Q, R, gamma, basis, 1.0, lambda x: -k_lqr @ x,
+                               samples=100, inner=500, seed=seed)
+    reference = ct_game_riccati(gamma)
+    reached, _ = hji_minimum_gamma(plant, _load, Q, R, basis, 1.0, lambda x: -k_lqr @ x,
+                                   rtol=rtol, samples=100, inner=5000, seed=seed)
+    bound = ct_game_riccati_minimum_gamma()
+    ex = hji_example()
+    nonlinear = hji_policy_iteration(ex["model"], ex["disturbance"], ex["q"], 1.0, ex["gamma"],
+                                     polynomial_basis(2, 4), 1.0,
+                                     lambda x: np.array([-x[0] - 3.0 * x[1]]), samples=400,
+                                     seed=seed)
+    probe = np.random.default_rng(seed + 1).uniform(-1, 1, (1000, 2))
+    history = res.history.mapped(lambda w: symmetric_from_weights(w, 4))
+    return {
+        "gamma": gamma,
+        "hji_rel_err": _rel(symmetric_from_weights(res.weights, 4), reference),
+        "hji_value_equations": len(res.history),
+        "hji_control_updates": len(set(res.history.times)),
+        "hji_minimum_gamma_reached": reached,
+        "riccati_minimum_gamma": bound,
+        "hji_minimum_gamma_rtol": rtol,
+        "nonlinear_gamma": ex["gamma"],
+        "nonlinear_value_max_abs_err": float(np.abs(nonlinear.value(probe)
+                                                    - ex["value"](probe)).max()),
+        "nonlinear_value_equations": len(nonlinear.history),
+    }, history
+
+
+def dt_games(seed: int) -> tuple[dict[str, Any], dict[str, IterateHistory]]:
+    """The F-16 game by every DT method against the augmented DARE."""
+    reference = game_riccati(F16_GAMMA)
+    args = (F16_A, F16_B, F16_E, np.eye(3), 1.0, F16_GAMMA)
+    results = {"value_iteration": game_value_iteration(*args),
+               "policy_iteration": game_policy_iteration(*args),
+               "dhp": game_dhp(*args, seed=seed)}
+    plant, x0 = f16_short_period(), np.array([1.0, -1.0, 0.5])
+    plant.reset(x0)
+    results["q_learning"] = hinf_q_learning(lambda u, w: plant.step(u, w)[0], x0, 1, 1,
+                                            np.eye(3), np.eye(1), F16_GAMMA, probing=0.1,
+                                            seed=seed)
+    metrics = {f"{name}_rel_err": _rel(res.p, reference) for name, res in results.items()}
+    metrics.update({f"{name}_updates": len(res.history) for name, res in results.items()})
+    histories = {name: res.history for name, res in results.items() if name != "dhp"}
+    histories["dhp"] = results["dhp"].history.mapped(lambda w: 0.5 * w)
+    return metrics, histories
+
+
+def ad_dhp_case(seed: int) -> tuple[dict[str, Any], dict[str, IterateHistory]]:
+    """AD-DHP and ADHDP (Q-learning) on the power plant at 0.1 s against the DARE."""
+    ad, bd = zoh(POWER_PLANT_A, POWER_PLANT_B, 0.1)
+    reference = scipy.linalg.solve_discrete_are(ad, bd, Q, R)
+    runs = {"ad_dhp": ad_dhp(linear_step(ad, bd), 4, 1, Q, R, seed=seed),
+            "adhdp": q_learning(linear_step(ad, bd), 4, 1, Q, R, seed=seed)}
+    metrics = {}
+    for name, res in runs.items():
+        metrics.update({f"{name}_rel_err": _rel(res.p, reference),
+                        f"{name}_updates": res.iterations, f"{name}_samples": res.samples})
+    return metrics, {"ad_dhp": runs["ad_dhp"].history.mapped(
+                         lambda w: value_kernel(0.25 * (w + w.T), 4)),
+                     "adhdp": runs["adhdp"].history.mapped(lambda h: value_kernel(h, 4))}
+
+
+def plot_convergence(curves: dict[str, tuple[IterateHistory, np.ndarray]], path: Path) -> Path:
+    """Relative error of the iterates of every method, log scale."""
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for label, (history, reference) in curves.items():
+        errors = history.relative_errors(reference)
+        ax.semilogy(np.arange(1, errors.size + 1), np.maximum(errors, 1e-16), label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel("update")
+    ax.set_ylabel("||P_j - P*||_F / ||P*||_F")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title("H-infinity games and AD-DHP against their exact Riccati solutions")
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=100)
+
+
+def run(ctx: Context) -> Result:
+    """Every method against its exact reference; ``convergence.png``."""
+    ct, ct_history = ct_games(ctx["gamma"], ctx["minimum_gamma_rtol"], ctx.seed)
+    dt, dt_histories = dt_games(ctx.seed)
+    ad, ad_histories = ad_dhp_case(ctx.seed)
+    ad_ref = scipy.linalg.solve_discrete_are(*zoh(POWER_PLANT_A, POWER_PLANT_B, 0.1), Q, R)
+    curves = {f"CT HJI policy iteration (power plant, gamma = {ctx['gamma']:g})":
+              (ct_history, ct_game_riccati(ctx["gamma"]))}
+    curves.update({f"DT game {LABELS[name]} (F-16)": (h, game_riccati(F16_GAMMA))
+                   for name, h in dt_histories.items()})
+    curves.update({f"{LABELS[name]} (power plant, 0.1 s)": (h, ad_ref)
+                   for name, h in ad_histories.items()})
+    plot_convergence(curves, ctx.out / "convergence.png")
+    return Result({"ct_game": ct, "dt_game": dt, "ad_dhp": ad},
+                  {"method": "Lewis ADP seeds: HJI policy iteration (Abu-Khalaf & Lewis), DT "
+                             "game PI / HDP / DHP (Al-Tamimi, Lewis & Abu-Khalaf), AD-DHP "
+                             "(Werbos)"})
+
+
+def docs_tables(folder: Path) -> dict[str, str]:
+    """``Experiment.tables``: docs/adp.md's games table (block ``results``)."""
+    m = record(folder)["metrics"]
+    ct, dt, ad = m["ct_game"], m["dt_game"], m["ad_dhp"]
+    rows = [
+        [f"CT HJI policy iteration, power plant + load, gamma = {ct['gamma']:g}",
+         f"{ct['hji_rel_err']:.2g}", f"{ct['hji_value_equations']} value equations "
+         f"({ct['hji_control_updates']} control updates)", "scipy game CARE"],
+        ["CT HJI, smallest gamma reached (continuation)",
+         f"{ct['hji_minimum_gamma_reached']:.4f}",
+         f"step tolerance {ct['hji_minimum_gamma_rtol']:g}",
+         f"Riccati bound {ct['riccati_minimum_gamma']:.4f} "
+         f"({100 * (ct['hji_minimum_gamma_reached'] / ct['riccati_minimum_gamma'] - 1):+.1f} %)"],
+        [f"CT HJI, converse-HJI nonlinear game, gamma = {ct['nonlinear_gamma']:g}",
+         f"{ct['nonlinear_value_max_abs_err']:.2g} max abs on V",
+         f"{ct['nonlinear_value_equations']} value equations", "V* = x1^4/4 + x2^2/2"],
+        *([f"DT game {LABELS[name]}, F-16, gamma = 1", f"{dt[f'{name}_rel_err']:.2g}",
+           f"{dt[f'{name}_updates']} updates", "augmented DARE"]
+          for name in ("value_iteration", "policy_iteration", "dhp", "q_learning")),
+        *([f"{LABELS[name]}, power plant at 0.1 s", f"{ad[f'{name}_rel_err']:.2g}",
+           f"{ad[f'{name}_updates']} updates, {ad[f'{name}_samples']} transitions", "DARE"]
+          for name in ("ad_dhp", "adhdp")),
+    ]
+    return {"results": markdown_table(["method, problem", "relative error of P", "effort",
+                                       "exact reference"], rows,
+                                      "Relative errors are Frobenius norms of P.")}
+
+
+EXPERIMENT = Experiment(
+    name="adp-games",
+    summary="H-infinity games (CT HJI policy iteration, DT game VI / PI / DHP / Q-learning) and "
+            "AD-DHP against exact Riccati solutions and a closed-form nonlinear value",
+    run=run,
+    mode="paper",
+    settings={"gamma": 5.0, "minimum_gamma_rtol": 1e-3},
+    quick={"minimum_gamma_rtol": 1e-2},
+    tables=docs_tables,
+)
