@@ -9,6 +9,10 @@ each against an exact solution.
 - DT zero-sum game on the F-16 (gamma = 1): value iteration, policy iteration, game DHP and
   H-infinity Q-learning against the augmented DARE.
 - AD-DHP on the power plant at 0.1 s against the DARE, beside Q-learning (ADHDP).
+- Fixed-final-time HJB with time-varying NN weights (Cheng, Lewis & Abu-Khalaf): on the
+  power plant against the Riccati differential equation, on the Nevistić-Primbs plant
+  (``studies.adp.FINITE_HORIZON``) the closed loop's cost against CasADi / IPOPT's direct
+  collocation optimum of the same problem.
 
 Figure ``convergence.png``: the relative error of every method's iterates.
 """
@@ -19,10 +23,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.integrate
 import scipy.linalg
 
 from plantlab.controllers.adp.basis import IterateHistory, symmetric_from_weights, value_kernel
 from plantlab.controllers.adp.discrete import ad_dhp, linear_step, q_learning
+from plantlab.controllers.adp.finite_horizon import finite_horizon_hjb
 from plantlab.controllers.adp.hinf import (
     game_dhp,
     game_policy_iteration,
@@ -41,15 +47,18 @@ from plantlab.studies.adp import (
     F16_B,
     F16_E,
     F16_GAMMA,
+    FINITE_HORIZON,
     POWER_PLANT_A,
     POWER_PLANT_B,
     POWER_PLANT_E,
     Q,
     R,
+    collocation_optimum,
     ct_game_riccati,
     ct_game_riccati_minimum_gamma,
     f16_short_period,
     game_riccati,
+    hjb_example,
     hji_example,
 )
 
@@ -135,6 +144,44 @@ def ad_dhp_case(seed: int) -> tuple[dict[str, Any], dict[str, IterateHistory]]:
                      "adhdp": runs["adhdp"].history.mapped(lambda h: value_kernel(h, 4))}
 
 
+def finite_horizon_case(seed: int, degrees: tuple[int, ...], intervals: int
+                        ) -> dict[str, Any]:
+    """Time-varying weights against the RDE (power plant) and against collocation."""
+    horizon, s_lin = 5.0, 2.0 * Q
+    linear = finite_horizon_hjb(linear_model(POWER_PLANT_A, POWER_PLANT_B), Q, R,
+                                polynomial_basis(4, 2), 1.0, horizon, terminal=s_lin,
+                                samples=60, seed=seed)
+
+    def rde(_t: float, p: np.ndarray) -> np.ndarray:
+        p = p.reshape(4, 4)
+        return -(POWER_PLANT_A.T @ p + p @ POWER_PLANT_A + Q
+                 - p @ POWER_PLANT_B @ np.linalg.solve(R, POWER_PLANT_B.T) @ p).ravel()
+
+    riccati = scipy.integrate.solve_ivp(rde, (horizon, 0.0), s_lin.ravel(), rtol=1e-12,
+                                        atol=1e-14, dense_output=True)
+    case = FINITE_HORIZON
+    model, s_nl = hjb_example(), case["terminal"] * np.eye(2)
+    optimum = collocation_optimum(model, np.eye(2), np.eye(1), s_nl, case["horizon"],
+                                  case["x0"], intervals)
+    costs = {}
+    for degree in degrees:
+        result = finite_horizon_hjb(model, np.eye(2), 1.0, polynomial_basis(2, degree),
+                                    case["region"], case["horizon"], terminal=s_nl,
+                                    samples=600, seed=seed)
+        costs[str(degree)] = result.closed_loop_cost(case["x0"], np.eye(2), s_nl)
+    return {
+        "riccati_max_rel_err": max(
+            _rel(symmetric_from_weights(linear.weights(t), 4), riccati.sol(t).reshape(4, 4))
+            for t in np.linspace(0.0, horizon, 51)),
+        "riccati_horizon": horizon,
+        "weights_ode_evaluations": linear.evaluations,
+        "collocation_optimum": optimum,
+        "collocation_intervals": intervals,
+        "closed_loop_cost_by_degree": costs,
+        "closed_loop_gap_by_degree": {d: c / optimum - 1.0 for d, c in costs.items()},
+    }
+
+
 def plot_convergence(curves: dict[str, tuple[IterateHistory, np.ndarray]], path: Path) -> Path:
     """Relative error of the iterates of every method, log scale."""
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -156,6 +203,7 @@ def run(ctx: Context) -> Result:
     ct, ct_history = ct_games(ctx["gamma"], ctx["minimum_gamma_rtol"], ctx.seed)
     dt, dt_histories = dt_games(ctx.seed)
     ad, ad_histories = ad_dhp_case(ctx.seed)
+    finite = finite_horizon_case(ctx.seed, tuple(ctx["degrees"]), ctx["collocation_intervals"])
     ad_ref = scipy.linalg.solve_discrete_are(*zoh(POWER_PLANT_A, POWER_PLANT_B, 0.1), Q, R)
     curves = {f"CT HJI policy iteration (power plant, gamma = {ctx['gamma']:g})":
               (ct_history, ct_game_riccati(ctx["gamma"]))}
@@ -164,16 +212,16 @@ def run(ctx: Context) -> Result:
     curves.update({f"{LABELS[name]} (power plant, 0.1 s)": (h, ad_ref)
                    for name, h in ad_histories.items()})
     plot_convergence(curves, ctx.out / "convergence.png")
-    return Result({"ct_game": ct, "dt_game": dt, "ad_dhp": ad},
+    return Result({"ct_game": ct, "dt_game": dt, "ad_dhp": ad, "finite_horizon": finite},
                   {"method": "Lewis ADP seeds: HJI policy iteration (Abu-Khalaf & Lewis), DT "
                              "game PI / HDP / DHP (Al-Tamimi, Lewis & Abu-Khalaf), AD-DHP "
-                             "(Werbos)"})
+                             "(Werbos), fixed-final-time HJB (Cheng, Lewis & Abu-Khalaf)"})
 
 
 def docs_tables(folder: Path) -> dict[str, str]:
     """``Experiment.tables``: docs/adp.md's games table (block ``results``)."""
     m = record(folder)["metrics"]
-    ct, dt, ad = m["ct_game"], m["dt_game"], m["ad_dhp"]
+    ct, dt, ad, fh = m["ct_game"], m["dt_game"], m["ad_dhp"], m["finite_horizon"]
     rows = [
         [f"CT HJI policy iteration, power plant + load, gamma = {ct['gamma']:g}",
          f"{ct['hji_rel_err']:.2g}", f"{ct['hji_value_equations']} value equations "
@@ -192,6 +240,14 @@ def docs_tables(folder: Path) -> dict[str, str]:
         *([f"{LABELS[name]}, power plant at 0.1 s", f"{ad[f'{name}_rel_err']:.2g}",
            f"{ad[f'{name}_updates']} updates, {ad[f'{name}_samples']} transitions", "DARE"]
           for name in ("ad_dhp", "adhdp")),
+        [f"fixed-final-time HJB weights w(t), power plant, T = {fh['riccati_horizon']:g} s",
+         f"{fh['riccati_max_rel_err']:.2g} (worst of 51 times)",
+         f"{fh['weights_ode_evaluations']} ODE evaluations", "Riccati differential equation"],
+        *([f"fixed-final-time HJB, Nevistić-Primbs plant, T = 3 s, degree {d}",
+           f"closed-loop cost {cost:.6f} ({100 * fh['closed_loop_gap_by_degree'][d]:+.4f} %)",
+           "-", f"collocation optimum {fh['collocation_optimum']:.6f} "
+                f"({fh['collocation_intervals']} intervals)"]
+          for d, cost in fh["closed_loop_cost_by_degree"].items()),
     ]
     return {"results": markdown_table(["method, problem", "relative error of P", "effort",
                                        "exact reference"], rows,
@@ -200,11 +256,13 @@ def docs_tables(folder: Path) -> dict[str, str]:
 
 EXPERIMENT = Experiment(
     name="adp-games",
-    summary="H-infinity games (CT HJI policy iteration, DT game VI / PI / DHP / Q-learning) and "
-            "AD-DHP against exact Riccati solutions and a closed-form nonlinear value",
+    summary="Lewis ADP beyond SPEC §4: H-infinity games (CT HJI policy iteration, DT game VI / "
+            "PI / DHP / Q-learning), AD-DHP and the fixed-final-time HJB, against exact "
+            "solutions and CasADi collocation",
     run=run,
     mode="paper",
-    settings={"gamma": 5.0, "minimum_gamma_rtol": 1e-3},
-    quick={"minimum_gamma_rtol": 1e-2},
+    settings={"gamma": 5.0, "minimum_gamma_rtol": 1e-3, "degrees": (2, 4, 6),
+              "collocation_intervals": 800},
+    quick={"minimum_gamma_rtol": 1e-2, "degrees": (4,), "collocation_intervals": 100},
     tables=docs_tables,
 )

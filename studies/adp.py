@@ -15,6 +15,7 @@ import numpy as np
 import scipy.linalg
 
 from plantlab.controllers.adp.basis import bisect_gamma
+from plantlab.plants.arrays import components, matrix, namespace, stack
 from plantlab.plants.linear import LinearPlant
 from plantlab.plants.nominal import ControlAffineModel
 
@@ -109,6 +110,59 @@ def hji_example(gamma: float = HJI_GAMMA) -> dict[str, Any]:
             "q": lambda x: x[..., 0] ** 4 + x[..., 1] ** 2,
             "value": lambda x: 0.25 * x[..., 0] ** 4 + 0.5 * x[..., 1] ** 2,
             "gamma": gamma}
+
+
+FINITE_HORIZON = {"horizon": 3.0, "terminal": 2.0, "x0": (1.0, -1.0), "region": 1.5,
+                  "degree": 6}
+"""The fixed-final-time HJB case (ours): :func:`hjb_example` on ``[0, 3]`` s with
+``Q = I``, ``R = 1``, terminal cost ``2 |x(T)|^2``, from ``(1, -1)``, the weights projected
+over ``|x_i| <= 1.5`` on the even polynomials up to degree 6."""
+
+
+def hjb_example() -> ControlAffineModel:
+    """The classic nonlinear HJB example (Nevistić & Primbs; Abu-Khalaf & Lewis; Vamvoudakis
+    & Lewis): ``x1' = -x1 + x2``, ``x2' = -x1/2 - x2 (1 - c^2)/2 + c u``,
+    ``c = cos(2 x1) + 2``; with ``Q = I``, ``R = 1`` its infinite-horizon value is
+    ``x1^2/2 + x2^2``. Written with :mod:`plantlab.plants.arrays`, so it takes numpy
+    batches and CasADi columns alike."""
+    def c(x: Any) -> Any:
+        return namespace(x).cos(2.0 * components(x, 2)[0]) + 2.0
+
+    def f(x: Any) -> Any:
+        x1, x2 = components(x, 2)
+        return stack([-x1 + x2, -0.5 * x1 - 0.5 * x2 * (1.0 - c(x) ** 2)], x)
+
+    return ControlAffineModel(f, lambda x: matrix([[0.0], [c(x)]], x), ("x1", "x2"), ("u",),
+                              "Nevistic-Primbs / Vamvoudakis-Lewis HJB example")
+
+
+def collocation_optimum(model: ControlAffineModel, q: np.ndarray, r: np.ndarray,
+                        terminal: np.ndarray, horizon: float, x0: Any,
+                        intervals: int = 400) -> float:
+    """The fixed-final-time optimum ``min x(T)'S x(T) + integral x'Qx + u'Ru dt`` by
+    direct collocation (trapezoidal, ``intervals`` steps) solved by CasADi / IPOPT: the
+    reference for :func:`controllers.adp.finite_horizon.finite_horizon_hjb`'s closed loop."""
+    import casadi as ca
+
+    n, m = model.n, model.m
+    opti = ca.Opti()
+    x, u = opti.variable(n, intervals + 1), opti.variable(m, intervals + 1)
+    h = horizon / intervals
+
+    def xdot(k: int) -> Any:
+        return model.f(x[:, k]) + model.g(x[:, k]) @ u[:, k]
+
+    def running(k: int) -> Any:
+        return x[:, k].T @ q @ x[:, k] + u[:, k].T @ r @ u[:, k]
+
+    opti.subject_to(x[:, 0] == ca.DM(np.asarray(x0, dtype=float)))
+    cost = x[:, -1].T @ terminal @ x[:, -1]
+    for k in range(intervals):
+        opti.subject_to(x[:, k + 1] == x[:, k] + 0.5 * h * (xdot(k) + xdot(k + 1)))
+        cost += 0.5 * h * (running(k) + running(k + 1))
+    opti.minimize(cost)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": 1e-10})
+    return float(opti.solve().value(cost))
 
 
 def care() -> np.ndarray:

@@ -190,3 +190,55 @@ def test_adp_games_experiment(tmp_path):
     assert m["ad_dhp"]["ad_dhp_rel_err"] < 1e-8
     assert (out / "convergence.png").stat().st_size > 0
     assert "| DT game policy iteration, F-16, gamma = 1 |" in (out / "tables.md").read_text()
+
+
+# ------------------------------------------------------- fixed-final-time HJB (item 2)
+def test_finite_horizon_weights_are_the_riccati_differential_equation():
+    """Linear plant, quadratic basis: w(t) is the RDE's P(t) (scipy solve_ivp backwards
+    from P(T) = S) to 1e-6 relative over [0, T], and the closed loop's cost from x0 is
+    V(x0, 0)."""
+    import scipy.integrate
+
+    from plantlab.controllers.adp.finite_horizon import finite_horizon_hjb
+
+    s_mat, horizon = 2.0 * Q4, 5.0
+    res = finite_horizon_hjb(PLANT, Q4, R1, polynomial_basis(4, 2), 1.0, horizon,
+                             terminal=s_mat, samples=60)
+
+    def rde(_t, p):
+        p = p.reshape(4, 4)
+        return -(POWER_PLANT_A.T @ p + p @ POWER_PLANT_A + Q4
+                 - p @ POWER_PLANT_B @ POWER_PLANT_B.T @ p).ravel()
+
+    ref = scipy.integrate.solve_ivp(rde, (horizon, 0.0), s_mat.ravel(), rtol=1e-12,
+                                    atol=1e-14, dense_output=True)
+    for t in np.linspace(0.0, horizon, 11):
+        p_t = ref.sol(t).reshape(4, 4)
+        assert rel(symmetric_from_weights(res.weights(t), 4), p_t) < 1e-6
+    x0 = np.array([1.0, 0.5, -0.5, 0.2])
+    assert res.closed_loop_cost(x0, Q4, s_mat) == pytest.approx(
+        x0 @ ref.sol(0.0).reshape(4, 4) @ x0, rel=1e-8)
+    with pytest.raises(ADPError, match="outside the horizon"):
+        res.weights(horizon + 1.0)
+    with pytest.raises(ADPError, match="horizon"):
+        finite_horizon_hjb(PLANT, Q4, R1, polynomial_basis(4, 2), 1.0, 0.0)
+    with pytest.raises(ADPError, match="rank-deficient"):
+        finite_horizon_hjb(PLANT, Q4, R1, polynomial_basis(4, 2), 1.0, 1.0, samples=5)
+
+
+def test_finite_horizon_closed_loop_meets_the_collocation_optimum_on_a_nonlinear_plant():
+    """The Nevistić-Primbs plant on [0, 3] s with terminal cost 2 |x(T)|^2: the closed loop
+    under the time-varying weights (degree 4) costs within 0.05 % of CasADi / IPOPT's direct
+    collocation optimum of the same problem (200 trapezoidal intervals)."""
+    from plantlab.controllers.adp.finite_horizon import finite_horizon_hjb
+    from plantlab.studies.adp import FINITE_HORIZON, collocation_optimum, hjb_example
+
+    case = FINITE_HORIZON
+    s_mat = case["terminal"] * np.eye(2)
+    model = hjb_example()
+    res = finite_horizon_hjb(model, np.eye(2), 1.0, polynomial_basis(2, 4), case["region"],
+                             case["horizon"], terminal=s_mat, samples=600)
+    ours = res.closed_loop_cost(case["x0"], np.eye(2), s_mat)
+    optimum = collocation_optimum(model, np.eye(2), np.eye(1), s_mat, case["horizon"],
+                                  case["x0"], intervals=200)
+    assert abs(ours - optimum) < 5e-4 * optimum
