@@ -15,39 +15,20 @@ from plantlab.controllers.adp.nonlinear import (
     policy_controller,
     polynomial_basis,
 )
-from plantlab.plants.nominal import ControlAffineModel
+from plantlab.plants.nominal import linear_model
 from plantlab.plants.rollout import rollout
-from plantlab.studies.adp import POWER_PLANT_A, POWER_PLANT_B, power_plant
+from plantlab.studies.adp import POWER_PLANT_A, POWER_PLANT_B, hjb_example, power_plant
 
 #: V* = 0.5 x1^2 + x2^2 on the basis [x1^2, x1 x2, x2^2]
 V_STAR = np.array([0.5, 0.0, 1.0])
 
 
-def _drift(x: np.ndarray) -> np.ndarray:
-    c = np.cos(2 * x[..., 0]) + 2
-    return np.stack([-x[..., 0] + x[..., 1], -0.5 * x[..., 0] - 0.5 * x[..., 1] * (1 - c**2)],
-                    axis=-1)
-
-
-def _input_matrix(x: np.ndarray) -> np.ndarray:
-    c = np.cos(2 * x[..., 0]) + 2
-    return np.stack([np.zeros_like(c), c], axis=-1)[..., None]
-
-
 #: the classic example of Abu-Khalaf & Lewis / Vamvoudakis & Lewis, Q = I, R = 1
-EXAMPLE = ControlAffineModel(_drift, _input_matrix, ("x1", "x2"), ("u",),
-                             description="Vamvoudakis & Lewis 2010")
+EXAMPLE = hjb_example()
 
 
 def u_star(x: np.ndarray) -> np.ndarray:
     return -(np.cos(2 * x[:, 0]) + 2)[:, None] * x[:, 1:2]
-
-
-def linear_model(a: np.ndarray, b: np.ndarray) -> ControlAffineModel:
-    n = a.shape[0]
-    return ControlAffineModel(lambda x: x @ a.T,
-                              lambda x: np.broadcast_to(b, np.shape(x)[:-1] + b.shape),
-                              tuple(f"x{i}" for i in range(n)), ("u",))
 
 
 def test_polynomial_basis_and_gradient():

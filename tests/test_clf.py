@@ -11,7 +11,7 @@ from plantlab.controllers.base import ControllerError
 from plantlab.controllers.clf import CLFProblem, HInfCLFProblem, QuadraticCLF, project_rows
 from plantlab.controllers.guides import BernsteinGuide
 from plantlab.plants.cartpole import CartPoleParams, pendulum_model
-from plantlab.plants.nominal import ControlAffineModel
+from plantlab.plants.nominal import linear_model
 from plantlab.studies.omni_enmpc import printed_model
 
 P_PENDULUM = [[151.57, 42.36], [42.36, 12.96]]
@@ -27,13 +27,6 @@ def pendulum() -> CLFProblem:
 @pytest.fixture
 def omni() -> CLFProblem:
     return CLFProblem(printed_model(), QuadraticCLF(P_OMNI), u_bound=20.0)
-
-
-def linear_model(a: np.ndarray, b: np.ndarray) -> ControlAffineModel:
-    n, m = b.shape
-    return ControlAffineModel(lambda x: x @ a.T,
-                              lambda x: np.broadcast_to(b, np.shape(x)[:-1] + b.shape),
-                              tuple(f"x{i}" for i in range(n)), tuple(f"u{j}" for j in range(m)))
 
 
 def slsqp_projection(a, b, xi, cons) -> np.ndarray:
