@@ -5,8 +5,9 @@ The scenario, index, CLFs and controllers are the study's
 deviations from the printed ones, measured). Paper mode runs on ``helicopter-nominal`` (the
 hover model, RK4), physics mode on the MuJoCo helicopter (gimbal coupling, inertia about the
 pitch axis varying with roll), at the document's ``T_s = 0.02 s``: FL, H-inf GPMN-ENMPC with
-the printed ``P4`` and with the CLF of our FL design (CMA-ES), the GA 50 x 50 as the
-document's optimiser and the FL pole sweep (full run only; each pole is the case
+the printed ``P4`` and with the CLF of our FL design (CMA-ES), H-infinity static output
+feedback (Gadewadikar, Lewis et al., at the trim that cancels the known accelerations), the
+GA 50 x 50 as the document's optimiser and the FL pole sweep (full run only; each pole is the case
 ``fl_pole``, what the sweep ``helicopter-fl-poles`` runs, spread over ``workers``).
 Outputs: ``metrics.json``, ``response_paper_mode.png``, ``response_physics_mode.png`` and
 ``helicopter_hinf.mp4``.
@@ -68,8 +69,9 @@ def run(ctx: Context) -> Result:
     modes = {f"{mode}_mode": name for mode, name in MODES.items()}
     results: dict[str, dict[str, dict]] = {}
     ms: dict[str, list[float]] = {}
+    sof_norm = None
     jobs = [("fl", None, study.P4), ("hinf_enmpc", "cma_es", study.P4),
-            ("hinf_enmpc_fl_clf", "cma_es", study.fl_clf_block())]
+            ("hinf_enmpc_fl_clf", "cma_es", study.fl_clf_block()), ("hinf_sof", None, None)]
     if ctx["ga"]:
         jobs += [("hinf_enmpc_ga", "ga_50x50", study.P4)]
     for mode, name in modes.items():
@@ -77,7 +79,12 @@ def run(ctx: Context) -> Result:
         results[mode], trajs = {}, {}
         for label, optimiser, block in progress_bar(jobs, enabled=ctx.progress,
                                                     desc=f"helicopter-hinf {mode}", unit="run"):
-            if optimiser is None:
+            reference = None
+            if label == "hinf_sof":
+                design = study.output_feedback_design(plant)
+                controller, reference = design["controller"], design["x_trim"]
+                sof_norm = design["closed_loop_hinf_norm"]
+            elif optimiser is None:
                 controller = study.fl_controller(plant)
             elif optimiser == "ga_50x50":
                 controller = study.hinf_enmpc(plant, GeneticOptimiser(seed=seed),
@@ -85,11 +92,11 @@ def run(ctx: Context) -> Result:
             else:
                 controller = study.hinf_enmpc(plant, CMAESOptimiser(seed=seed, **study.CMA),
                                               budget=budget, clf_block=block)
-            res, trajs[label] = study.evaluate(plant, controller, duration)
+            res, trajs[label] = study.evaluate(plant, controller, duration, reference)
             if optimiser is not None:
                 ms.setdefault(optimiser, []).extend(res["opt_ms"])
             results[mode][label] = _summary(res)
-        _plot({k: trajs[k] for k in ("fl", "hinf_enmpc", "hinf_enmpc_fl_clf")},
+        _plot({k: trajs[k] for k in ("fl", "hinf_enmpc", "hinf_enmpc_fl_clf", "hinf_sof")},
               study.inertia(plant), ctx.out / f"response_{mode}.png",
               f"helicopter, {mode.replace('_', ' ')}: FL (poles -{study.FL_POLE:g}) vs H-inf "
               "GPMN-ENMPC")
@@ -113,6 +120,8 @@ def run(ctx: Context) -> Result:
                                   < results[mode]["fl"]["index"]
                                   for label in results[mode] if label.startswith("hinf")}
                            for mode in modes},
+        "sof_gamma": study.SOF_GAMMA,
+        "sof_closed_loop_hinf_norm": sof_norm,
         "optimiser_ms_median": {k: float(np.median(v)) for k, v in ms.items() if v},
         "optimiser_ms_p99": {k: float(np.percentile(v, 99)) for k, v in ms.items() if v},
     }
@@ -136,7 +145,8 @@ def compare(record: dict[str, Any]) -> list[dict[str, Any]]:
 
 TABLE_COLUMNS = {"fl": f"FL (-{study.FL_POLE:g})", "hinf_enmpc": "ENMPC, printed P4",
                  "hinf_enmpc_ga": "ENMPC, printed P4, GA",
-                 "hinf_enmpc_fl_clf": "ENMPC, CLF of our FL"}
+                 "hinf_enmpc_fl_clf": "ENMPC, CLF of our FL",
+                 "hinf_sof": f"H-inf SOF (gamma {study.SOF_GAMMA:g})"}
 """The controllers docs/clf-nmpc.md's table shows, and their headings."""
 
 

@@ -63,6 +63,8 @@ from typing import Any
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
+from plantlab.controllers.adp.discrete import gain_controller
+from plantlab.controllers.adp.output_feedback import hinf_norm, hinf_static_output_feedback
 from plantlab.controllers.clf import HInfCLFProblem, QuadraticCLF
 from plantlab.controllers.enmpc import ENMPC, QuadraticStageCost
 from plantlab.controllers.feedback_linearization import (
@@ -202,13 +204,66 @@ def hinf_enmpc(plant: Any, optimiser: Optimiser | None = None,
                         torque_limit=plant.u_max)
 
 
-def evaluate(plant: Any, controller: HelicopterFL, duration: float) -> tuple[dict, Trajectory]:
-    """Run the scenario; the index, position errors and controller diagnostics."""
-    traj = rollout(plant, controller, None, duration, np.zeros(8),
+SOF_GAMMA = 1.5
+"""The prescribed L2 gain of the H-infinity static output feedback (from the attitude
+accelerations to the index's output; 1 is infeasible; 1.5 gives the lowest index of 1.5, 2,
+3, 10 without reaching the torque limit)."""
+
+
+def trim_state(plant: Any) -> np.ndarray:
+    """The hover state that holds the origin against the known constant accelerations
+    :data:`KNOWN_ACCELERATION`: roll and pitch tilted so that the thrust cancels them."""
+    p = plant.params
+    acc = p.thrust / p.mass
+    roll = np.arcsin(KNOWN_ACCELERATION[1] / acc)
+    pitch = np.arcsin(-KNOWN_ACCELERATION[0] / (acc * np.cos(roll)))
+    return np.array([0.0, 0.0, 0.0, 0.0, pitch, 0.0, roll, 0.0])
+
+
+def output_feedback_design(plant: Any, gamma: float = SOF_GAMMA) -> dict[str, Any]:
+    """H-infinity static output feedback (:mod:`controllers.adp.output_feedback`) on the
+    hover model linearised at :func:`trim_state`: disturbance input the attitude
+    accelerations (the unknown, sinusoidal part of the study's disturbance), cost output
+    the eq. 55 index's (``Q`` = its state weights, ``R = diag(1 / I^2)`` for the torques).
+
+    The measured outputs are the whole state: each axis of this model is a chain of four
+    integrators (no aerodynamic damping), whose closed-loop characteristic polynomial
+    under ``u = -k'x`` is ``s^4 + k4 s^3 + k3 s^2 + k2 s + k1`` (times constants), so every
+    static gain that leaves a state out zeroes a coefficient and cannot stabilise: static
+    output feedback on fewer outputs does not exist here, and the design is H-infinity
+    state feedback (``L = 0`` after one iteration).
+
+    Returns
+    -------
+    dict
+        ``result`` (OutputFeedbackResult), ``controller`` (``u = -K C (y - x_trim)``, run
+        with ``x_trim`` as the reference), ``x_trim``, ``a``, ``b``, ``c``, ``d``, ``q``,
+        ``r``, ``gamma`` and ``closed_loop_hinf_norm`` (from ``d`` to the cost output,
+        :func:`controllers.adp.output_feedback.hinf_norm`).
+    """
+    x_trim = trim_state(plant)
+    a, b = plant.nominal.linearize(x_trim, np.zeros(2))
+    d = np.zeros((8, 2))
+    d[5, 0] = d[7, 1] = 1.0
+    c = np.eye(8)
+    q, r = INDEX_WEIGHTS, np.diag(1.0 / inertia(plant) ** 2)
+    result = hinf_static_output_feedback(a, b, c, d, q, r, gamma)
+    gain = result.k @ c
+    output = np.vstack([np.sqrt(q), -np.sqrt(r) @ gain])  # both weights diagonal
+    return {"result": result, "controller": gain_controller(gain), "x_trim": x_trim,
+            "a": a, "b": b, "c": c, "d": d, "q": q, "r": r, "gamma": gamma,
+            "closed_loop_hinf_norm": hinf_norm(a - b @ gain, d, output)}
+
+
+def evaluate(plant: Any, controller: Any, duration: float,
+             reference: np.ndarray | None = None) -> tuple[dict, Trajectory]:
+    """Run the scenario (``reference``: a constant set-point, e.g. :func:`trim_state`);
+    the index, position errors and controller diagnostics."""
+    traj = rollout(plant, controller, reference, duration, np.zeros(8),
                    disturbance=disturbance(plant))
     pos = traj.state[:, [0, 2]]
     settled = traj.time >= min(5.0, duration / 2)
-    inner = controller.inner
+    inner = getattr(controller, "inner", None)
     ms = traj.stats.get("inner_opt_ms", np.array([np.nan]))
     ms = ms[np.isfinite(ms)]
     out = {

@@ -242,3 +242,96 @@ def test_finite_horizon_closed_loop_meets_the_collocation_optimum_on_a_nonlinear
     optimum = collocation_optimum(model, np.eye(2), np.eye(1), s_mat, case["horizon"],
                                   case["x0"], intervals=200)
     assert abs(ours - optimum) < 5e-4 * optimum
+
+
+# -------------------------------------------------- H-infinity static output feedback
+def test_hinf_static_output_feedback_meets_the_theorem_and_the_gain_bound():
+    """The power plant measured at x2 and x3 only (generator output, governor), gamma = 20:
+    the iteration's fixed point satisfies the theorem's KC = R^-1 (B'P + L) and its Riccati
+    equation, and the closed loop's H-infinity norm from the load is below gamma."""
+    from plantlab.controllers.adp.output_feedback import hinf_static_output_feedback
+
+    c = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    res = hinf_static_output_feedback(POWER_PLANT_A, POWER_PLANT_B, c, POWER_PLANT_E, Q4, R1,
+                                      20.0)
+    a, b, e, p, l = POWER_PLANT_A, POWER_PLANT_B, POWER_PLANT_E, res.p, res.l
+    np.testing.assert_allclose(res.k @ c, b.T @ p + l, atol=1e-8)
+    riccati = p @ a + a.T @ p + Q4 + p @ e @ e.T @ p / 400.0 - p @ b @ b.T @ p + l.T @ l
+    assert np.abs(riccati).max() < 1e-8 * np.abs(p).max()
+    gain = res.k @ c
+    assert hinf_norm_below(a - b @ gain, e, np.vstack([Q4, -gain]), 20.0)
+    with pytest.raises(ADPError, match="full row rank"):
+        hinf_static_output_feedback(a, b, np.vstack([c, c]), e, Q4, R1, 20.0)
+    with pytest.raises(ADPError, match="no stabilising solution"):
+        hinf_static_output_feedback(a, b, c, e, Q4, R1, 5.0)
+
+
+def test_helicopter_output_feedback_bounds_the_gain_and_needs_every_state():
+    """The helicopter's hover at the trim: H-infinity norm from the attitude accelerations
+    to the index's output below gamma; leaving out any one state, no static gain can
+    stabilise the integrator chains, and the design says so."""
+    from plantlab import plants
+    from plantlab.controllers.adp.output_feedback import hinf_static_output_feedback
+    from plantlab.studies import helicopter_hinf as study
+
+    des = study.output_feedback_design(plants.make("helicopter-nominal"))
+    gain = des["result"].k @ des["c"]
+    cz = np.vstack([np.diag(np.sqrt(np.diag(des["q"]))),
+                    -np.diag(np.sqrt(np.diag(des["r"]))) @ gain])  # both weights diagonal
+    assert hinf_norm_below(des["a"] - des["b"] @ gain, des["d"], cz, des["gamma"])
+    for left_out in range(8):
+        c = np.delete(np.eye(8), left_out, axis=0)
+        with pytest.raises(ADPError):
+            hinf_static_output_feedback(des["a"], des["b"], c, des["d"], des["q"], des["r"],
+                                        10 * des["gamma"], max_iter=300)
+
+
+def test_hinf_norm_is_the_peak_of_the_frequency_response():
+    """The bounded-real-lemma bisection against a dense frequency sweep of the largest
+    singular value (which can only miss the peak from below)."""
+    from plantlab.controllers.adp.output_feedback import hinf_norm
+
+    a, e = POWER_PLANT_A - POWER_PLANT_B @ lqr_gain(), POWER_PLANT_E
+    c = np.vstack([Q4, -lqr_gain()])
+    omega = np.logspace(-3, 3, 20001)
+    sweep = max(np.linalg.svd(c @ np.linalg.solve(1j * w * np.eye(4) - a, e),
+                              compute_uv=False)[0] for w in omega)
+    norm = hinf_norm(a, e, c)
+    assert sweep <= norm * (1 + 1e-9) and norm < sweep * (1 + 1e-4)
+    assert 3.75 < norm < 3.77  # the LQR's L2 gain from the load (docs/adp.md)
+    with pytest.raises(ADPError, match="Hurwitz"):
+        hinf_norm(POWER_PLANT_A + 20 * np.eye(4), e, c)
+
+
+# ------------------------------------------------------ model-free nonlinear HDP (item 5)
+def test_model_free_hdp_reaches_the_known_value_of_the_nevistic_primbs_plant():
+    """Only measured transitions (RK4 of the plant at 0.02 s, f never called by the
+    algorithm) and g for the actor: the critic is within 2 % of V* = x1^2/2 + x2^2 (the
+    sampled problem's O(dt) bias) and the actor's closed loop costs within 0.5 % of u*'s."""
+    from plantlab.controllers.adp.nonlinear import (
+        closed_loop_cost,
+        hdp_model_free,
+        odd_polynomial_basis,
+    )
+    from plantlab.plants.integrators import rk4
+    from plantlab.studies.adp import hjb_example
+
+    model, dt = hjb_example(), 0.02
+
+    def measured(x, u):
+        return rk4(lambda z: model(z, u), x, dt)
+
+    res = hdp_model_free(measured, model.g, np.eye(2), 1.0, polynomial_basis(2, 2),
+                         odd_polynomial_basis(2, 3), 1.0, dt, seed=0)
+    assert res.converged
+    np.testing.assert_allclose(res.weights, [0.5, 0.0, 1.0], atol=0.02)
+    x0 = np.array([[0.8, -0.6], [-0.5, 0.9]])
+    optimal = closed_loop_cost(model, lambda x: -(np.cos(2 * x[:, 0]) + 2)[:, None]
+                               * x[:, 1:2], x0, np.eye(2), 1.0)
+    ours = closed_loop_cost(model, res.policy, x0, np.eye(2), 1.0)
+    assert np.all(ours >= optimal * (1 - 1e-6)) and np.all(ours < 1.005 * optimal)
+    with pytest.raises(ADPError, match="input_matrix"):
+        hdp_model_free(measured, lambda x: np.ones((len(x), 3, 1)), np.eye(2), 1.0,
+                       polynomial_basis(2, 2), odd_polynomial_basis(2, 3), 1.0, dt)
+    with pytest.raises(ADPError, match="odd degree"):
+        odd_polynomial_basis(2, 2)

@@ -25,7 +25,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from plantlab.controllers.adp.basis import ADPError, IterateHistory, as_adp_matrix, least_squares
+from plantlab.controllers.adp.basis import (
+    ADPError,
+    IterateHistory,
+    RecursiveLeastSquares,
+    as_adp_matrix,
+    least_squares,
+)
 from plantlab.controllers.base import Controller
 from plantlab.plants.integrators import rk4
 from plantlab.plants.nominal import ControlAffineModel
@@ -72,6 +78,15 @@ class PolynomialBasis:
         shifted = np.maximum(self.exponents[None] - np.eye(self.n, dtype=int)[:, None], 0)
         terms = np.prod(x[..., None, None, :] ** shifted, axis=-1)        # (..., n, N)
         return np.swapaxes(self.exponents.T * terms, -1, -2)
+
+    def hessian(self, x: np.ndarray) -> np.ndarray:
+        """``d^2 phi/dx^2``: shape ``(..., N, n, n)``."""
+        x = self._check(x)
+        e, eye = self.exponents, np.eye(self.n, dtype=int)
+        shifted = e[:, None, None, :] - eye[None, :, None, :] - eye[None, None, :, :]
+        factor = e[:, :, None] * (e[:, None, :] - eye[None])              # (N, n, n)
+        powers = np.prod(x[..., None, None, None, :] ** np.maximum(shifted, 0), axis=-1)
+        return np.where(np.all(shifted >= 0, axis=-1), factor * powers, 0.0)
 
 
 def polynomial_basis(n: int, degree: int = 2) -> PolynomialBasis:
@@ -439,6 +454,187 @@ def hdp_actor_critic(
     finally:
         torch.set_num_threads(threads)
     return HDPResult(w, basis, actor, model, float(dt), history, losses)
+
+
+# ------------------------------------------------------------- model-free HDP (DT VI)
+#: ``step(x, u) -> x_next``: one sample of the plant for a batch ``x (K, n)``, ``u (K, m)``
+BatchStep = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclasses.dataclass
+class ModelFreeHDPResult:
+    """Outcome of :func:`hdp_model_free`.
+
+    Attributes
+    ----------
+    weights : ndarray, shape (N,)
+        Critic weights, ``V(x) = weights . basis(x)``.
+    actor_weights : ndarray, shape (M, m)
+        Actor weights, ``u(x) = actor_basis(x) @ actor_weights``.
+    basis, actor_basis : PolynomialBasis
+    history : IterateHistory
+        Critic weights per iteration and the RMS misfit of their Bellman targets.
+    samples : int
+        Transitions measured.
+    converged : bool
+    """
+
+    weights: np.ndarray
+    actor_weights: np.ndarray
+    basis: PolynomialBasis
+    actor_basis: PolynomialBasis
+    history: IterateHistory
+    samples: int
+    converged: bool
+
+    def value(self, x: np.ndarray) -> np.ndarray:
+        """Critic ``V(x)`` for ``x`` of shape ``(..., n)``."""
+        return self.basis(x) @ self.weights
+
+    def policy(self, x: np.ndarray) -> np.ndarray:
+        """Actor ``u(x)``; shape ``(..., m)`` for ``x`` of shape ``(..., n)``."""
+        return self.actor_basis(x) @ self.actor_weights
+
+
+def _greedy_action(basis: PolynomialBasis, w: np.ndarray, gx: np.ndarray, x_next: np.ndarray,
+                   u: np.ndarray, rm: np.ndarray, dt: float) -> np.ndarray:
+    """The action making ``dt u'Ru + V(x+)`` stationary, from a measured ``x+`` under
+    ``u``: one Newton step on ``2 R u* + g' dV/dx (x+ + dt g (u* - u)) = 0`` with the
+    critic's Hessian (exact for a quadratic ``V``; the plain substitution ``u* = -1/2
+    R^-1 g' dV/dx (x+)`` diverges once ``dt g'V_xx g`` outgrows ``2 R``)."""
+    grad = np.einsum("kin,i->kn", basis.gradient(x_next), w)
+    hess = np.einsum("kinp,i->knp", basis.hessian(x_next), w)
+    ghg = dt * np.einsum("knm,knp,kpl->kml", gx, hess, gx)           # (K, m, m)
+    rhs = np.einsum("kml,kl->km", ghg, u) - np.einsum("knm,kn->km", gx, grad)
+    return np.linalg.solve(2.0 * rm + ghg, rhs[..., None])[..., 0]
+
+
+def odd_polynomial_basis(n: int, degree: int = 1) -> PolynomialBasis:
+    """All monomials of ``n`` states with odd total degree ``1, 3, ..., degree`` (an actor
+    basis: odd policies, ``u(0) = 0``)."""
+    if int(n) != n or n < 1 or int(degree) != degree or degree < 1 or degree % 2 == 0:
+        raise ADPError(f"need n >= 1 and an odd degree >= 1, got n={n}, degree={degree}")
+    rows = [np.bincount(combo, minlength=n)
+            for d in range(1, int(degree) + 1, 2)
+            for combo in itertools.combinations_with_replacement(range(int(n)), d)]
+    return PolynomialBasis(np.array(rows, dtype=int))
+
+
+def hdp_model_free(
+    step: BatchStep,
+    input_matrix: Callable[[np.ndarray], np.ndarray],
+    q: StateCost | Any,
+    r: Any,
+    basis: PolynomialBasis,
+    actor_basis: PolynomialBasis,
+    region: Any,
+    dt: float,
+    starts: int = 64,
+    horizon: int = 4,
+    iterations: int = 2000,
+    rls_covariance: float = 1e6,
+    tol: float = 5e-5,
+    seed: int = 0,
+) -> ModelFreeHDPResult:
+    """Model-free HDP (value iteration) for a nonlinear plant sampled at ``dt``, as the seeds
+    give it: the critic fitted by recursive least squares to measured transitions along
+    trajectories, ``f`` never used, ``g`` only for the actor.
+
+    From ``V_0 = 0`` and ``u = 0``, iteration ``j`` runs ``starts`` trajectories of
+    ``horizon`` samples from states drawn in the region under the current actor
+    (exploring starts: the actor's own actions, no probing noise, so that the target is
+    the greedy one), measures ``x_{k+1} = step(x_k, u_k)``, and
+
+    1. fits the critic by one RLS pass (warm-started at ``w_j``) to the Bellman targets
+       ``V_{j+1}(x_k) = dt (q(x_k) + u_k'R u_k) + V_j(x_{k+1})``;
+    2. fits the actor by least squares to the greedy action of the new critic, the
+       stationary point of ``dt u'Ru + V_{j+1}(x + dt (f + g u))``: from the measured
+       ``x_{k+1}`` under ``u_k``, one Newton step on
+       ``2 R u* + g(x_k)' dV/dx (x_{k+1} + dt g (u* - u_k)) = 0`` with the critic's Hessian
+       (the drift enters only through the measured ``x_{k+1}``).
+
+    The discrete value approaches the continuous ``V*`` of ``q + u'Ru`` as ``dt -> 0``.
+
+    Parameters
+    ----------
+    step : callable
+        ``step(x, u) -> x_next`` for batches (the plant, measured).
+    input_matrix : callable
+        ``g(x)``, batch-first ``(K, n) -> (K, n, m)``: the one model term used (actor only).
+    q, r :
+        Stage cost ``q(x)`` (callable or PSD matrix) and input weight ``R``.
+    basis, actor_basis : PolynomialBasis
+        Critic (:func:`polynomial_basis`) and actor (:func:`odd_polynomial_basis`) bases.
+    region : float or array_like
+        Box of the trajectories' starting states.
+    dt : float
+        Sample time of ``step`` (s).
+    starts, horizon : int
+        Trajectories per iteration and their length in samples.
+    iterations : int
+        Most value-iteration steps (about ``settling time / dt`` are needed).
+    rls_covariance : float
+        Initial RLS covariance of each pass.
+    tol : float
+        Stop when ``||w_{j+1} - w_j|| <= tol (1 + ||w_j||)``. Fresh trajectories every
+        iteration keep the weights moving by about 1e-5 once converged (the actor's
+        non-polynomial greedy targets fitted on new states), so a much smaller ``tol`` runs
+        all ``iterations``.
+    seed : int
+
+    Raises
+    ------
+    ADPError
+        On wrong shapes, ``dt <= 0``, trajectories that do not excite the bases, or a
+        measured state that is not finite (the actor destabilised the plant).
+    """
+    n = basis.n
+    if actor_basis.n != n or not (np.isfinite(dt) and dt > 0) or min(starts, horizon,
+                                                                     iterations) < 1:
+        raise ADPError("need bases over the same states, dt > 0 and starts, horizon, "
+                       "iterations >= 1")
+    qfun = _state_cost(q, n)
+    rng = np.random.default_rng(seed)
+
+    def g_at(x: np.ndarray) -> np.ndarray:
+        gx = np.asarray(input_matrix(x), dtype=float)
+        if gx.ndim != 3 or gx.shape[:2] != x.shape:
+            raise ADPError(f"input_matrix must return (K, {n}, m) for states (K, {n}), got "
+                           f"{gx.shape}")
+        return gx
+
+    m = g_at(_samples(1, region, n, seed)).shape[2]
+    rm = _input_weight(r, m)
+    w, v = np.zeros(basis.size), np.zeros((actor_basis.size, m))
+    history, samples = IterateHistory(), 0
+    for j in range(int(iterations)):
+        x = _samples(starts, region, n, int(rng.integers(2**31)))
+        xs, us, nexts = [], [], []
+        for _ in range(int(horizon)):
+            u = actor_basis(x) @ v
+            x_next = np.asarray(step(x, u), dtype=float)
+            if x_next.shape != x.shape or not np.all(np.isfinite(x_next)):
+                raise ADPError(f"HDP iteration {j}: the plant returned {x_next.shape} states "
+                               "or non-finite ones (the actor destabilised it?)")
+            xs.append(x)
+            us.append(u)
+            nexts.append(x_next)
+            x = x_next
+        x_k, u_k, x_n = np.vstack(xs), np.vstack(us), np.vstack(nexts)
+        samples += len(x_k)
+        target = dt * (qfun(x_k) + np.einsum("ki,ij,kj->k", u_k, rm, u_k)) + basis(x_n) @ w
+        phi = basis(x_k)
+        rls = RecursiveLeastSquares(basis.size, rls_covariance, w0=w)
+        for phi_k, y_k in zip(phi, target, strict=True):
+            rls.update(phi_k, y_k)
+        history.append(rls.w, float(np.sqrt(np.mean((phi @ rls.w - target) ** 2))))
+        greedy = _greedy_action(basis, rls.w, g_at(x_k), x_n, u_k, rm, dt)
+        v = least_squares(actor_basis(x_k), greedy, what=f"HDP actor {j}")
+        done = np.linalg.norm(rls.w - w) <= tol * (1 + np.linalg.norm(w))
+        w = rls.w
+        if done:
+            return ModelFreeHDPResult(w, v, basis, actor_basis, history, samples, True)
+    return ModelFreeHDPResult(w, v, basis, actor_basis, history, samples, False)
 
 
 # -------------------------------------------------------------------------- evaluation
