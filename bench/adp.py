@@ -9,9 +9,13 @@ the DARE. Each is first run to find the first iterate within 1e-6 relative error
 iterations. The peer is python-control's ``lqr`` (``control.lqr``) on the same continuous
 problem when ``import control`` works, else scipy's ``solve_continuous_are``.
 Model-free methods also report the samples (transitions or trajectory segments) used.
-The games (the F-16's DT game at gamma = 1 by value iteration, policy iteration and DHP; the
-power plant's CT game under its load at gamma = 5 by HJI policy iteration) run to their own
-convergence and are timed beside the scipy Riccati solve that gives their reference.
+The rest of the seeds' methods run to their own convergence, timed beside the scipy solve
+that gives their reference: the F-16's DT game at gamma = 1 (value iteration, policy
+iteration, DHP), the power plant's CT game under its load at gamma = 5 (HJI policy
+iteration), its H-infinity static output feedback from x2, x3 at gamma = 20, its
+fixed-final-time HJB (T = 5 s, against the Riccati differential equation), and the
+model-free HDP on the Nevistić-Primbs plant against the model-based policy iteration
+(Abu-Khalaf & Lewis) of the same value.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import scipy.integrate
 import scipy.linalg
 
 from plantlab.bench.common import emit, row
@@ -41,12 +46,27 @@ from plantlab.controllers.adp.discrete import (
     q_learning,
     value_iteration,
 )
+from plantlab.controllers.adp.finite_horizon import finite_horizon_hjb
 from plantlab.controllers.adp.hinf import game_dhp, game_policy_iteration, game_value_iteration
 from plantlab.controllers.adp.hji import hji_policy_iteration
-from plantlab.controllers.adp.nonlinear import polynomial_basis
-from plantlab.plants.integrators import zoh
+from plantlab.controllers.adp.nonlinear import (
+    abu_khalaf_policy_iteration,
+    hdp_model_free,
+    odd_polynomial_basis,
+    polynomial_basis,
+)
+from plantlab.controllers.adp.output_feedback import hinf_static_output_feedback
+from plantlab.plants.integrators import rk4, zoh
 from plantlab.plants.nominal import linear_model
-from plantlab.studies.adp import F16_A, F16_B, F16_E, POWER_PLANT_E, ct_game_riccati, game_riccati
+from plantlab.studies.adp import (
+    F16_A,
+    F16_B,
+    F16_E,
+    POWER_PLANT_E,
+    ct_game_riccati,
+    game_riccati,
+    hjb_example,
+)
 from plantlab.studies.adp import POWER_PLANT_A as A
 from plantlab.studies.adp import POWER_PLANT_B as B
 
@@ -96,26 +116,72 @@ def _algorithms() -> dict[str, tuple[Callable[[int], Any], str, Callable | None]
     }
 
 
-def _games() -> dict[str, tuple[Callable[[], Any], Callable[[], np.ndarray], str]]:
-    """name -> (run to the method's own convergence, exact reference, its solver's name):
-    the F-16 game (gamma = 1) and the power plant's CT game under its load (gamma = 5)."""
+SOF_OUTPUTS = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+"""The power plant's outputs of the static output-feedback row (x2, x3)."""
+
+
+def _riccati_de(horizon: float = 5.0) -> np.ndarray:
+    """``P(0)`` of the power plant's Riccati differential equation from ``P(T) = 2 I``."""
+    def rde(_t: float, p: np.ndarray) -> np.ndarray:
+        p = p.reshape(4, 4)
+        return -(A.T @ p + p @ A + Q - p @ B @ B.T @ p).ravel()
+
+    return scipy.integrate.solve_ivp(rde, (horizon, 0.0), (2.0 * Q).ravel(), rtol=1e-12,
+                                     atol=1e-14).y[:, -1].reshape(4, 4)
+
+
+def _model_based_pi() -> np.ndarray:
+    """Abu-Khalaf & Lewis's model-based policy iteration on the same plant (weights of
+    V* = x1^2/2 + x2^2)."""
+    return abu_khalaf_policy_iteration(hjb_example(), np.eye(2), 1.0, polynomial_basis(2, 2),
+                                       1.0, lambda x: np.array([-x[0] - 3.0 * x[1]])).weights
+
+
+def _model_free_hdp() -> np.ndarray:
+    """Model-free HDP's critic weights on the Nevistić-Primbs plant (RK4 at 0.02 s)."""
+    model, dt = hjb_example(), 0.02
+    return hdp_model_free(lambda x, u: rk4(lambda z: model(z, u), x, dt), model.g, np.eye(2),
+                          1.0, polynomial_basis(2, 2), odd_polynomial_basis(2, 3), 1.0, dt
+                          ).weights
+
+
+def _games() -> dict[str, tuple[Callable[[], Any], Callable[[], np.ndarray], str, float]]:
+    """name -> (run to the method's own convergence, exact reference, its solver's name,
+    the relative error expected): the F-16 game (gamma = 1), the power plant's CT game under
+    its load (gamma = 5), its output feedback from x2, x3 (gamma = 20), its fixed-final-time
+    problem (T = 5 s) and the model-free HDP on the Nevistić-Primbs plant (V* known; the
+    sampled problem's O(dt) bias)."""
     f16 = (F16_A, F16_B, F16_E, np.eye(3), 1.0, 1.0)
     k_lqr = B.T @ scipy.linalg.solve_continuous_are(A, B, Q, R)
+
+    sof = hinf_static_output_feedback(A, B, SOF_OUTPUTS, POWER_PLANT_E, Q, R, 20.0)
 
     def load(x: np.ndarray) -> np.ndarray:
         return np.broadcast_to(POWER_PLANT_E, np.shape(x)[:-1] + POWER_PLANT_E.shape)
 
     return {
         "game_value_iteration": (lambda: game_value_iteration(*f16).p, game_riccati,
-                                 "scipy augmented DARE"),
+                                 "scipy augmented DARE", 1e-8),
         "game_policy_iteration": (lambda: game_policy_iteration(*f16).p, game_riccati,
-                                  "scipy augmented DARE"),
-        "game_dhp": (lambda: game_dhp(*f16).p, game_riccati, "scipy augmented DARE"),
+                                  "scipy augmented DARE", 1e-8),
+        "game_dhp": (lambda: game_dhp(*f16).p, game_riccati, "scipy augmented DARE", 1e-8),
+        "hinf_static_output_feedback": (
+            lambda: hinf_static_output_feedback(A, B, SOF_OUTPUTS, POWER_PLANT_E, Q, R,
+                                                20.0).p,
+            lambda: scipy.linalg.solve_continuous_are(A, np.hstack([B, POWER_PLANT_E]),
+                                                      Q + sof.l.T @ sof.l,
+                                                      np.diag([1.0, -400.0])),
+            "scipy CARE, final L", 1e-8),
         "hji_policy_iteration": (
             lambda: symmetric_from_weights(hji_policy_iteration(
                 linear_model(A, B), load, Q, R, 5.0, polynomial_basis(4, 2), 1.0,
                 lambda x: -k_lqr @ x, samples=100, inner=500).weights, 4),
-            lambda: ct_game_riccati(5.0), "scipy game CARE"),
+            lambda: ct_game_riccati(5.0), "scipy game CARE", 1e-8),
+        "finite_horizon_hjb": (
+            lambda: symmetric_from_weights(finite_horizon_hjb(
+                linear_model(A, B), Q, R, polynomial_basis(4, 2), 1.0, 5.0, terminal=2.0 * Q,
+                samples=60).weights(0.0), 4), _riccati_de, "scipy solve_ivp RDE", 1e-6),
+        "hdp_model_free": (_model_free_hdp, _model_based_pi, "model-based PI", 0.02),
     }
 
 
@@ -160,13 +226,13 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
         if samples:
             rows.append(row(f"adp/{name}/samples_to_1e-6", samples, "samples", "unknowns",
                             UNKNOWNS.get(name.split("_value")[0].split("_policy")[0], 10)))
-    for name, (solve, reference, solver) in _games().items():
+    for name, (solve, reference, solver, target) in _games().items():
         seconds, p = _timed(solve, repeats)
         ref_seconds, ref = _timed(reference, 20)
         rows.append(row(f"adp/{name}/seconds", seconds, "s", solver, ref_seconds))
         rows.append(row(f"adp/{name}/rel_err", float(np.linalg.norm(p - ref)
                                                     / np.linalg.norm(ref)), "rel", "target",
-                        1e-8))
+                        target))
     kleinman_iters = next(r["value"] for r in rows
                           if r["name"] == "adp/kleinman/iterations_to_1e-6")
     for r in rows:

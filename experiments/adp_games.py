@@ -9,6 +9,11 @@ each against an exact solution.
 - DT zero-sum game on the F-16 (gamma = 1): value iteration, policy iteration, game DHP and
   H-infinity Q-learning against the augmented DARE.
 - AD-DHP on the power plant at 0.1 s against the DARE, beside Q-learning (ADHDP).
+- H-infinity static output feedback (Gadewadikar, Lewis et al.) on the power plant measured
+  at ``x2, x3`` only, its closed-loop H-infinity norm against gamma (the helicopter's runs
+  in ``helicopter-hinf``).
+- Model-free nonlinear HDP on the Nevistić-Primbs plant (RK4 at 0.02 s as the measured
+  plant) against its known value and the optimal control's closed-loop cost.
 - Fixed-final-time HJB with time-varying NN weights (Cheng, Lewis & Abu-Khalaf): on the
   power plant against the Riccati differential equation, on the Nevistić-Primbs plant
   (``studies.adp.FINITE_HORIZON``) the closed loop's cost against CasADi / IPOPT's direct
@@ -36,11 +41,17 @@ from plantlab.controllers.adp.hinf import (
     hinf_q_learning,
 )
 from plantlab.controllers.adp.hji import hji_minimum_gamma, hji_policy_iteration
-from plantlab.controllers.adp.nonlinear import polynomial_basis
+from plantlab.controllers.adp.nonlinear import (
+    closed_loop_cost,
+    hdp_model_free,
+    odd_polynomial_basis,
+    polynomial_basis,
+)
+from plantlab.controllers.adp.output_feedback import hinf_norm, hinf_static_output_feedback
 from plantlab.experiments.framework import Context, Experiment, Result
 from plantlab.experiments.tables import markdown_table, record
 from plantlab.plants.figures import plt, save_figure
-from plantlab.plants.integrators import zoh
+from plantlab.plants.integrators import rk4, zoh
 from plantlab.plants.nominal import linear_model
 from plantlab.studies.adp import (
     F16_A,
@@ -182,6 +193,36 @@ def finite_horizon_case(seed: int, degrees: tuple[int, ...], intervals: int
     }
 
 
+def output_feedback_and_model_free(seed: int) -> dict[str, Any]:
+    """The power plant's H-infinity static output feedback and the model-free HDP."""
+    c = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    gamma = 20.0
+    sof = hinf_static_output_feedback(POWER_PLANT_A, POWER_PLANT_B, c, POWER_PLANT_E, Q, R,
+                                      gamma)
+    gain = sof.k @ c
+    norm = hinf_norm(POWER_PLANT_A - POWER_PLANT_B @ gain, POWER_PLANT_E,
+                     np.vstack([Q, -gain]))
+    model, dt = hjb_example(), 0.02
+
+    def measured(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return rk4(lambda z: model(z, u), x, dt)
+
+    hdp = hdp_model_free(measured, model.g, np.eye(2), 1.0, polynomial_basis(2, 2),
+                         odd_polynomial_basis(2, 3), 1.0, dt, seed=seed)
+    x0 = np.array([[0.8, -0.6], [-0.5, 0.9]])
+    optimal = closed_loop_cost(model, lambda x: -(np.cos(2 * x[:, 0]) + 2)[:, None]
+                               * x[:, 1:2], x0, np.eye(2), 1.0)
+    ours = closed_loop_cost(model, hdp.policy, x0, np.eye(2), 1.0)
+    return {"sof_gamma": gamma, "sof_closed_loop_hinf_norm": norm,
+            "sof_iterations": len(sof.history), "sof_gain": sof.k.tolist(),
+            "model_free_hdp_weights": hdp.weights.tolist(),
+            "model_free_hdp_weights_max_abs_err": float(np.abs(hdp.weights
+                                                               - [0.5, 0.0, 1.0]).max()),
+            "model_free_hdp_updates": len(hdp.history),
+            "model_free_hdp_transitions": hdp.samples,
+            "model_free_hdp_cost_ratio_max": float(np.max(ours / optimal))}
+
+
 def plot_convergence(curves: dict[str, tuple[IterateHistory, np.ndarray]], path: Path) -> Path:
     """Relative error of the iterates of every method, log scale."""
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -212,7 +253,9 @@ def run(ctx: Context) -> Result:
     curves.update({f"{LABELS[name]} (power plant, 0.1 s)": (h, ad_ref)
                    for name, h in ad_histories.items()})
     plot_convergence(curves, ctx.out / "convergence.png")
-    return Result({"ct_game": ct, "dt_game": dt, "ad_dhp": ad, "finite_horizon": finite},
+    others = output_feedback_and_model_free(ctx.seed)
+    return Result({"ct_game": ct, "dt_game": dt, "ad_dhp": ad, "finite_horizon": finite,
+                   "others": others},
                   {"method": "Lewis ADP seeds: HJI policy iteration (Abu-Khalaf & Lewis), DT "
                              "game PI / HDP / DHP (Al-Tamimi, Lewis & Abu-Khalaf), AD-DHP "
                              "(Werbos), fixed-final-time HJB (Cheng, Lewis & Abu-Khalaf)"})
@@ -221,7 +264,8 @@ def run(ctx: Context) -> Result:
 def docs_tables(folder: Path) -> dict[str, str]:
     """``Experiment.tables``: docs/adp.md's games table (block ``results``)."""
     m = record(folder)["metrics"]
-    ct, dt, ad, fh = m["ct_game"], m["dt_game"], m["ad_dhp"], m["finite_horizon"]
+    ct, dt, ad, fh, ot = (m[k] for k in ("ct_game", "dt_game", "ad_dhp", "finite_horizon",
+                                         "others"))
     rows = [
         [f"CT HJI policy iteration, power plant + load, gamma = {ct['gamma']:g}",
          f"{ct['hji_rel_err']:.2g}", f"{ct['hji_value_equations']} value equations "
@@ -248,8 +292,16 @@ def docs_tables(folder: Path) -> dict[str, str]:
            "-", f"collocation optimum {fh['collocation_optimum']:.6f} "
                 f"({fh['collocation_intervals']} intervals)"]
           for d, cost in fh["closed_loop_cost_by_degree"].items()),
+        [f"H-inf static output feedback, power plant from x2, x3, gamma = {ot['sof_gamma']:g}",
+         f"closed-loop H-inf norm {ot['sof_closed_loop_hinf_norm']:.4g}",
+         f"{ot['sof_iterations']} iterations", "below gamma (bounded real lemma)"],
+        ["model-free nonlinear HDP, Nevistić-Primbs plant at 0.02 s",
+         f"{ot['model_free_hdp_weights_max_abs_err']:.2g} max abs on V's weights; closed loop "
+         f"x{ot['model_free_hdp_cost_ratio_max']:.4f} the optimum's",
+         f"{ot['model_free_hdp_updates']} updates, {ot['model_free_hdp_transitions']} "
+         "transitions", "V* = x1^2/2 + x2^2, u* = -(cos 2x1 + 2) x2"],
     ]
-    return {"results": markdown_table(["method, problem", "relative error of P", "effort",
+    return {"results": markdown_table(["method, problem", "result (relative error of P)", "effort",
                                        "exact reference"], rows,
                                       "Relative errors are Frobenius norms of P.")}
 

@@ -188,6 +188,9 @@ def test_adp_games_experiment(tmp_path):
     assert all(m["dt_game"][f"{name}_rel_err"] < 1e-8
                for name in ("value_iteration", "policy_iteration", "dhp", "q_learning"))
     assert m["ad_dhp"]["ad_dhp_rel_err"] < 1e-8
+    assert m["finite_horizon"]["riccati_max_rel_err"] < 1e-6
+    assert m["others"]["sof_closed_loop_hinf_norm"] < m["others"]["sof_gamma"]
+    assert m["others"]["model_free_hdp_cost_ratio_max"] < 1.005
     assert (out / "convergence.png").stat().st_size > 0
     assert "| DT game policy iteration, F-16, gamma = 1 |" in (out / "tables.md").read_text()
 
