@@ -34,6 +34,7 @@ from plantlab.controllers.registry import make_controller
 from plantlab.envs.gym_env import PlantEnv
 from plantlab.envs.wrappers import HistoryObservation
 from plantlab.experiments.framework import Context, Experiment, ExperimentError, Result
+from plantlab.experiments.tables import markdown_table, record
 from plantlab.identification.pipeline import identify
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.metrics import rms, run_set_summary, stat_percentiles
@@ -243,6 +244,34 @@ def run(ctx: Context) -> Result:
                            "the studies' (NNGPC) and the LQR of the robust-MPC study's cost"})
 
 
+def docs_tables(folder: Path) -> dict[str, str]:
+    """``Experiment.tables``: docs/environments.md's comparison (block ``results``)."""
+    m = record(folder)["metrics"]
+    rows = []
+    for task_name, label, unit, names in (("pneumatic", "pneumatic steps", "V",
+                                           ("nngpc", "sac")),
+                                          ("cartpole", "cart-pole", "N", ("lqr", "sac"))):
+        for name in names:
+            run = m[task_name][name]
+            costs = run["task_cost"]["per_run"]
+            rmse = run["rmse"]
+            several = len(costs) > 1
+            rows.append([
+                label, name.upper(),
+                f"{run['task_cost']['mean']:.1f}" + (f" (median {np.median(costs):.0f})"
+                                                      if several else ""),
+                (f"{rmse['mean']:.3g} (median {rmse['median']:.2g}; CVaR {rmse['cvar']:.3g})"
+                 if several else f"{run['tracking_rmse_m']:.4f} m"),
+                f"{run['failures']} / {run['runs']}",
+                run["constraint_violation_steps"]["total"],
+                f"{run['input_rms']:.3g} {unit}",
+                f"{run['max_overshoot_pct']:.3g} %" if "max_overshoot_pct" in run else "-"])
+    return {"results": markdown_table(
+        ["task", "controller", "task cost (mean)", "RMSE of y - r", "failures (runs)",
+         "violation samples", "input RMS", "max overshoot"], rows,
+        "The same scenarios for every controller; cart-pole over the evaluation states.")}
+
+
 EXPERIMENT = Experiment(
     name="rl-vs-classic",
     summary="SAC (stable-baselines3) against NNGPC on the pneumatic steps and LQR on the "
@@ -254,4 +283,5 @@ EXPERIMENT = Experiment(
               "restarts": pneumatic_servo.RESTARTS, "torch_threads": 1, "video": True},
     quick={"pneumatic_steps": 200, "cartpole_steps": 200, "learning_starts": 100,
            "eval_runs": 2, "samples": 400, "restarts": 1, "video": False},
+    tables=docs_tables,
 )

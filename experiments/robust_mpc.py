@@ -36,6 +36,7 @@ import numpy as np
 from plantlab.controllers.base import ControllerError
 from plantlab.controllers.robust_mpc import Box
 from plantlab.experiments.framework import Context, Experiment, ExperimentError, Result
+from plantlab.experiments.tables import markdown_table, record
 from plantlab.plants.figures import plt, save_figure
 from plantlab.plants.metrics import percentiles, stat_percentiles
 from plantlab.plants.progress import progress as progress_bar
@@ -492,6 +493,109 @@ def run(ctx: Context) -> Result:
                                     "our copy (SPEC §3); nothing to compare"})
 
 
+METHOD_LABELS = {"nominal": "nominal", "algorithm1": "Algorithm 1",
+                 "algorithm2_M3": "Algorithm 2, M = 3", "algorithm2_M5": "Algorithm 2, M = 5"}
+"""The methods' names in docs/robust-mpc.md's tables."""
+PLANT_LABELS = {"cartpole": "cart-pole", "omni": "omni"}
+
+
+def _design_rows(name: str, design: dict[str, Any]) -> list[list[Any]]:
+    lip = design["lipschitz"]
+    rows = []
+    for key in sorted(k for k in design if k.startswith("M")):
+        d = design[key]
+        limited = min(d["alpha_limits"], key=d["alpha_limits"].get)
+        rows.append([PLANT_LABELS[name], f"{lip['value']:.4f} ({lip['sampled']:.4f}, "
+                     f"{lip['refined']:.4f})", key[1:], f"{d['gamma_max']:.4g}",
+                     f"{d['alpha']:.4g} ({limited})", f"{d['alpha_v']:.4g}",
+                     f"{d['alpha_v_remark5']:.4g}", f"{d['terminal_level']:.4g}",
+                     f"{d['lipschitz_v']:.4g}", f"{d['tightening_radii'][-1]:.3g}"])
+    return rows
+
+
+def _loop_rows(name: str, loops: dict[str, Any]) -> list[list[Any]]:
+    rows = []
+    for method in (k for k in METHOD_LABELS if k in loops):
+        cases = [case for kinds in loops[method].values() for case in kinds.values()]
+        rows.append([PLANT_LABELS[name], METHOD_LABELS[method],
+                     sum(c["infeasible_events"] for c in cases),
+                     sum(c["violating_samples"] for c in cases),
+                     f"{max(c['largest_excess'] for c in cases):.2g}",
+                     sum(c["runs"] for c in cases)])
+    return rows
+
+
+def docs_tables(folder: Path) -> dict[str, str]:
+    """``Experiment.tables``: docs/robust-mpc.md's tables, per plant: ``design``,
+    ``domain_of_attraction``, ``closed_loops``, ``iss``, ``beyond``, ``solve_time``,
+    ``physics_gamma`` and ``physics_runs``."""
+    m = record(folder)["metrics"]
+    blocks = {}
+    blocks["design"] = markdown_table(
+        ["plant", "L_f (sampled, refined)", "M", "gamma_max", "alpha (limited by)", "alpha_v",
+         "Remark 5's alpha_v", "alpha_M", "L_v", "r_N at gamma_max"],
+        [r for name in m for r in _design_rows(name, m[name]["design"])],
+        "Design (metrics.design): L_f with its sampled and refined estimates, per M.")
+    rows = []
+    for name in m:
+        doa = m[name]["domain_of_attraction"]
+        for level, shares in doa["feasible_fraction"].items():
+            rows.append([f"{PLANT_LABELS[name]}, {level} gamma_max",
+                         *(f"{100 * shares[k]:.1f} %" for k in METHOD_LABELS)])
+    blocks["domain_of_attraction"] = markdown_table(
+        ["plant, level", *METHOD_LABELS.values()], rows,
+        "Share of the grid where the FHOCP is feasible (phase-1 violation below 1e-6).")
+    blocks["closed_loops"] = markdown_table(
+        ["plant", "method", "infeasible FHOCPs", "samples outside X", "largest excess",
+         "runs"], [r for name in m for r in _loop_rows(name, m[name]["closed_loops"])],
+        "Paper mode, every level and disturbance pooled per method.")
+    blocks["iss"] = markdown_table(
+        ["plant", "method", "log-log slope (gamma <= gamma_max)", "gain max bound / gamma"],
+        [[PLANT_LABELS[name], METHOD_LABELS[method], f"{fit['loglog_slope']:.4f}",
+          f"{fit['gain']:.4g}"]
+         for name in m for method in METHOD_LABELS
+         if "fit_up_to_gamma_max" in m[name]["iss"].get(method, {})
+         for fit in [m[name]["iss"][method]["fit_up_to_gamma_max"]]],
+        "Ultimate bound of |x| from the origin under the outward disturbance.")
+    first = ("tightened_problem_missing", "initial_state_infeasible", "infeasible_fhocp",
+             "constraint_violation")
+    blocks["beyond"] = markdown_table(
+        ["plant", "method", "tightened problem empty", "initial state infeasible",
+         "infeasible FHOCP", "constraint violated"],
+        [[PLANT_LABELS[name], METHOD_LABELS[method],
+          *("-" if f[k] is None else f"{f[k]:g}" for k in first)]
+         for name in m for method in METHOD_LABELS
+         if method in m[name]["beyond"]["first_factor_at_which"]
+         for f in [m[name]["beyond"]["first_factor_at_which"][method]]],
+        "The first factor gamma / gamma_max at which each thing breaks (outward and bias).")
+    blocks["solve_time"] = markdown_table(
+        ["plant", "N", "gamma_max", "median ms", "p99 ms", "iterations (median)"],
+        [[PLANT_LABELS[name], n, f"{t['gamma_max']:.2g}", f"{t['nlp_ms']['median']:.1f}",
+          f"{t['nlp_ms']['p99']:.1f}", f"{t['iterations']['median']:.0f}"]
+         for name in m for n, t in sorted(m[name]["solve_time"].items(),
+                                          key=lambda item: int(item[0]))],
+        "Algorithm 1 at its own gamma_max per horizon, IPOPT ms per step.")
+    blocks["physics_gamma"] = markdown_table(
+        ["plant", "measured gamma: mismatch only (max, p99)", "with pushes (max, p99)",
+         "max / gamma_max", "tightening used / gamma_max"],
+        [[PLANT_LABELS[name], *(f"{g[k]['max']:.2g}, {g[k]['p99']:.2g}"
+                                for k in ("mismatch_only", "with_pushes")),
+          f"{p['gamma_over_gamma_max']:.4g}", f"{p['tightening_used'] / p['gamma_max']:.3g}"]
+         for name in m for p in [m[name]["physics"]] for g in [p["gamma_measured"]]],
+        "gamma measured along nominal-NMPC closed loops on the MuJoCo plants.")
+    labels = {"nominal": "nominal", "algorithm1_gamma_max": "Algorithm 1 at gamma_max",
+              "algorithm1_tightened": "Algorithm 1, largest feasible tightening"}
+    blocks["physics_runs"] = markdown_table(
+        ["plant", "controller", "infeasible FHOCPs", "samples outside X", "largest excess",
+         "ultimate bound"],
+        [[PLANT_LABELS[name], labels[k], r["infeasible_events"], r["violating_samples"],
+          f"{r['largest_excess']:.2g}", f"{r['ultimate_bound']:.3g}"]
+         for name in m for k in labels if k in m[name]["physics"]["runs"]
+         for r in [m[name]["physics"]["runs"][k]]],
+        "Physics mode with pushes, per controller.")
+    return blocks
+
+
 EXPERIMENT = Experiment(
     name="robust-mpc",
     summary="Robust NMPC by constraint tightening (Algorithm 1 and 2 vs nominal NMPC): "
@@ -506,4 +610,5 @@ EXPERIMENT = Experiment(
     quick={"grid": 7, "initial_states": 1, "gamma_fractions": (1.0,), "iss_factors": (0.1, 1.0),
            "beyond": (100.0,), "horizons": (10, 20), "duration_scale": 0.25,
            "physics_runs": 1, "video": False},
+    tables=docs_tables,
 )
