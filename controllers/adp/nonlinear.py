@@ -585,8 +585,9 @@ def hdp_model_free(
     Raises
     ------
     ADPError
-        On wrong shapes, ``dt <= 0``, trajectories that do not excite the bases, or a
-        measured state that is not finite (the actor destabilised the plant).
+        On wrong shapes, ``dt <= 0``, trajectories that do not excite the bases, a
+        measured state that is not finite (the actor destabilised the plant) or a critic
+        that is not (the value iteration diverged).
     """
     n = basis.n
     if actor_basis.n != n or not (np.isfinite(dt) and dt > 0) or min(starts, horizon,
@@ -627,8 +628,11 @@ def hdp_model_free(
         rls = RecursiveLeastSquares(basis.size, rls_covariance, w0=w)
         for phi_k, y_k in zip(phi, target, strict=True):
             rls.update(phi_k, y_k)
-        history.append(rls.w, float(np.sqrt(np.mean((phi @ rls.w - target) ** 2))))
         greedy = _greedy_action(basis, rls.w, g_at(x_k), x_n, u_k, rm, dt)
+        if not (np.all(np.isfinite(rls.w)) and np.all(np.isfinite(greedy))):
+            raise ADPError(f"HDP iteration {j}: the critic or its greedy action is not finite "
+                           "(the value iteration diverged: shrink the region or dt)")
+        history.append(rls.w, float(np.sqrt(np.mean((phi @ rls.w - target) ** 2))))
         v = least_squares(actor_basis(x_k), greedy, what=f"HDP actor {j}")
         done = np.linalg.norm(rls.w - w) <= tol * (1 + np.linalg.norm(w))
         w = rls.w
