@@ -29,11 +29,13 @@ import numpy as np
 
 from plantlab.controllers.adp.basis import ADPError, IterateHistory, least_squares
 from plantlab.controllers.adp.nonlinear import (
+    PolicyIterationResult,
     PolynomialBasis,
     StateCost,
     _check_model,
     _gradient_policy,
     _input_weight,
+    _matrix_at,
     _model_at,
     _samples,
     _state_cost,
@@ -45,66 +47,32 @@ DisturbanceMatrix = Callable[[np.ndarray], np.ndarray]
 
 
 @dataclasses.dataclass
-class HJIResult:
-    """Outcome of :func:`hji_policy_iteration`.
+class HJIResult(PolicyIterationResult):
+    """Outcome of :func:`hji_policy_iteration`: a :class:`PolicyIterationResult` (its
+    ``value`` and the control ``policy``) with the disturbance player.
 
     Attributes
     ----------
-    weights : ndarray, shape (N,)
-        Final value weights, ``V(x) = weights . basis(x)``.
-    basis : PolynomialBasis
-    model : ControlAffineModel
-        ``f`` and ``g`` of the plant.
-    disturbance : callable
-        ``k(x)``.
-    r : ndarray, shape (m, m)
-    gamma : float
     history : IterateHistory
         The weights after every inner (disturbance) step, their value equation's RMS
         residual over the samples and the outer (control) iteration they belong to.
     converged : bool
         Whether successive outer iterations' weights agreed to ``tol``.
+    disturbance : callable
+        ``k(x)``.
+    gamma : float
     """
 
-    weights: np.ndarray
-    basis: PolynomialBasis
-    model: ControlAffineModel
     disturbance: DisturbanceMatrix
-    r: np.ndarray
     gamma: float
-    history: IterateHistory
-    converged: bool
-
-    def value(self, x: np.ndarray) -> np.ndarray:
-        """``V(x)`` for ``x`` of shape ``(..., n)``."""
-        return self.basis(x) @ self.weights
-
-    def _players(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        xs = np.atleast_2d(np.asarray(x, dtype=float))
-        _, gx = _model_at(self.model, xs)
-        dphi = self.basis.gradient(xs)
-        u = _gradient_policy(self.basis, self.weights, gx, dphi, np.linalg.inv(self.r))
-        grad_v = np.einsum("kin,i->kn", dphi, self.weights)
-        d = np.einsum("knq,kn->kq", _disturbance_at(self.disturbance, xs), grad_v)
-        return u, d / (2.0 * self.gamma**2)
-
-    def policy(self, x: np.ndarray) -> np.ndarray:
-        """``u(x) = -1/2 R^-1 g(x)' dV/dx``; shape ``(m,)`` or ``(K, m)`` for ``(K, n)``."""
-        u = self._players(x)[0]
-        return u[0] if np.ndim(x) == 1 else u
 
     def worst_disturbance(self, x: np.ndarray) -> np.ndarray:
         """``d(x) = 1/(2 gamma^2) k(x)' dV/dx``; shape ``(q,)`` or ``(K, q)``."""
-        d = self._players(x)[1]
+        xs = np.atleast_2d(np.asarray(x, dtype=float))
+        grad_v = np.einsum("kin,i->kn", self.basis.gradient(xs), self.weights)
+        d = np.einsum("knq,kn->kq", _matrix_at(self.disturbance, xs, "disturbance matrix k"),
+                      grad_v) / (2.0 * self.gamma**2)
         return d[0] if np.ndim(x) == 1 else d
-
-
-def _disturbance_at(k: DisturbanceMatrix, x: np.ndarray) -> np.ndarray:
-    kx = np.asarray(k(x), dtype=float)
-    if kx.ndim != 3 or kx.shape[:2] != x.shape:
-        raise ADPError(f"disturbance matrix k must return (K, {x.shape[1]}, q) for states "
-                       f"(K, {x.shape[1]}), got {kx.shape}")
-    return kx
 
 
 def hji_policy_iteration(
@@ -167,7 +135,7 @@ def hji_policy_iteration(
         raise ADPError("outer and inner must be >= 1")
     xs = _samples(samples, region, n, seed)
     fx, gx = _model_at(model, xs)
-    kx = _disturbance_at(disturbance, xs)
+    kx = _matrix_at(disturbance, xs, "disturbance matrix k")
     m = gx.shape[2]
     rm, qx = _input_weight(r, m), _state_cost(q, n)(xs)
     r_inv = np.linalg.inv(rm)
@@ -204,10 +172,10 @@ def hji_policy_iteration(
                            f"{j} did not converge in {inner} steps (gamma below the "
                            "achievable level?)")
         if close(w, w_outer):
-            return HJIResult(w, basis, model, disturbance, rm, gamma, history, True)
+            return HJIResult(w, basis, model, rm, history, True, disturbance, gamma)
         w_outer = w
         u = _gradient_policy(basis, w, gx, dphi, r_inv)
-    return HJIResult(w, basis, model, disturbance, rm, gamma, history, False)
+    return HJIResult(w, basis, model, rm, history, False, disturbance, gamma)
 
 
 def hji_minimum_gamma(model: ControlAffineModel, disturbance: DisturbanceMatrix,

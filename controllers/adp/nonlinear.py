@@ -169,6 +169,17 @@ def _model_at(model: ControlAffineModel, x: np.ndarray) -> tuple[np.ndarray, np.
     return fx, gx
 
 
+def _matrix_at(matrix: Callable[[np.ndarray], np.ndarray], x: np.ndarray, what: str
+               ) -> np.ndarray:
+    """An input matrix ``matrix(x)`` (``g``, or a disturbance's ``k``) at the states ``x``
+    (K, n), checked to be batch-first ``(K, n, m)``."""
+    mx = np.asarray(matrix(x), dtype=float)
+    if mx.ndim != 3 or mx.shape[:2] != x.shape:
+        raise ADPError(f"{what} must return (K, {x.shape[1]}, m) for states (K, {x.shape[1]}), "
+                       f"got {mx.shape}")
+    return mx
+
+
 def _gradient_policy(basis: PolynomialBasis, w: np.ndarray, gx: np.ndarray, dphi: np.ndarray,
                      r_inv: np.ndarray) -> np.ndarray:
     """``u = -1/2 R^-1 g(x)' dphi(x)' w`` for stacked ``g`` (K, n, m) and ``dphi`` (K, N, n)."""
@@ -597,14 +608,7 @@ def hdp_model_free(
     qfun = _state_cost(q, n)
     rng = np.random.default_rng(seed)
 
-    def g_at(x: np.ndarray) -> np.ndarray:
-        gx = np.asarray(input_matrix(x), dtype=float)
-        if gx.ndim != 3 or gx.shape[:2] != x.shape:
-            raise ADPError(f"input_matrix must return (K, {n}, m) for states (K, {n}), got "
-                           f"{gx.shape}")
-        return gx
-
-    m = g_at(_samples(1, region, n, seed)).shape[2]
+    m = _matrix_at(input_matrix, _samples(1, region, n, seed), "input_matrix").shape[2]
     rm = _input_weight(r, m)
     w, v = np.zeros(basis.size), np.zeros((actor_basis.size, m))
     history, samples = IterateHistory(), 0
@@ -628,7 +632,8 @@ def hdp_model_free(
         rls = RecursiveLeastSquares(basis.size, rls_covariance, w0=w)
         for phi_k, y_k in zip(phi, target, strict=True):
             rls.update(phi_k, y_k)
-        greedy = _greedy_action(basis, rls.w, g_at(x_k), x_n, u_k, rm, dt)
+        greedy = _greedy_action(basis, rls.w, _matrix_at(input_matrix, x_k, "input_matrix"),
+                                x_n, u_k, rm, dt)
         if not (np.all(np.isfinite(rls.w)) and np.all(np.isfinite(greedy))):
             raise ADPError(f"HDP iteration {j}: the critic or its greedy action is not finite "
                            "(the value iteration diverged: shrink the region or dt)")
