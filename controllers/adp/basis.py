@@ -118,6 +118,15 @@ class RecursiveLeastSquares:
         return self.w
 
 
+def costate_critic(x: np.ndarray, x_next: np.ndarray, q: np.ndarray, a: np.ndarray,
+                   w: np.ndarray, what: str = "DHP critic") -> np.ndarray:
+    """One DHP critic fit: ``W_{j+1}`` of ``lambda(x) = W x`` by least squares over the
+    states ``x`` (rows) to the back-propagated costates ``2 Q x_k + A' W_j x_{k+1}``, with
+    ``x_{k+1}`` (rows of ``x_next``) under the greedy (or saddle-point) actions, where the
+    terms through the actions' derivatives vanish."""
+    return least_squares(x, 2 * x @ q + x_next @ w.T @ a, what).T
+
+
 def bisect_gamma(feasible: Callable[[float], bool], rtol: float, gamma_max: float) -> float:
     """Smallest feasible attenuation level: doubling from 1 until ``feasible``, then
     bisection to a bracket of relative width ``rtol``; returns its upper (feasible) end.

@@ -37,6 +37,7 @@ from plantlab.controllers.adp.basis import (
     RecursiveLeastSquares,
     as_adp_matrix,
     cost_weights,
+    costate_critic,
     least_squares,
     quadratic_basis,
     spectral_radius,
@@ -296,8 +297,7 @@ def dhp(a: Any, b: Any, q: Any, r: Any, w0: Any = None, samples: int | None = No
     while not converged and j < max_iter:
         k = np.linalg.solve(2 * r + b.T @ w @ b, b.T @ w @ a)
         x_next = x @ (a - b @ k).T
-        target = 2 * x @ q + x_next @ w.T @ a  # rows (2 Q x_k + A' W x_{k+1})'
-        w_new = least_squares(x, target, "DHP critic").T
+        w_new = costate_critic(x, x_next, q, a, w)
         converged, w, j = _done(history, w_new, w, tol), w_new, j + 1
     p = 0.25 * (w + w.T)
     return ADPResult(p, _greedy_gain(a, b, p, r), history, j, converged)

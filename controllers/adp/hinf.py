@@ -31,6 +31,7 @@ from plantlab.controllers.adp.basis import (
     IterateHistory,
     bisect_gamma,
     cost_weights,
+    costate_critic,
     least_squares,
     quadratic_basis,
     spectral_radius,
@@ -292,7 +293,7 @@ def game_dhp(a: Any, b: Any, e: Any, q: Any, r: Any, gamma: float, samples: int 
         except ADPError as err:
             raise ADPError(f"gamma = {gamma:.6g}: game DHP iteration {j + 1}: {err}") from err
         x_next = x @ (a - g @ np.vstack([k, l])).T
-        w_new = least_squares(x, 2 * x @ q + x_next @ w.T @ a, "game DHP critic").T
+        w_new = costate_critic(x, x_next, q, a, w, "game DHP critic")
         change = _relative_change(w_new, w)
         history.append(w_new, change, j + 1)
         w = w_new
