@@ -25,7 +25,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import scipy.integrate
 import scipy.linalg
 
 from plantlab.bench.common import emit, row
@@ -56,16 +55,21 @@ from plantlab.controllers.adp.nonlinear import (
     polynomial_basis,
 )
 from plantlab.controllers.adp.output_feedback import hinf_static_output_feedback
-from plantlab.plants.integrators import rk4, zoh
+from plantlab.plants.integrators import zoh
 from plantlab.plants.nominal import linear_model
 from plantlab.studies.adp import (
     F16_A,
     F16_B,
     F16_E,
     POWER_PLANT_E,
+    POWER_PLANT_MEASURED,
+    care,
     ct_game_riccati,
     game_riccati,
     hjb_example,
+    load_input,
+    riccati_differential,
+    sampled,
 )
 from plantlab.studies.adp import POWER_PLANT_A as A
 from plantlab.studies.adp import POWER_PLANT_B as B
@@ -116,20 +120,6 @@ def _algorithms() -> dict[str, tuple[Callable[[int], Any], str, Callable | None]
     }
 
 
-SOF_OUTPUTS = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
-"""The power plant's outputs of the static output-feedback row (x2, x3)."""
-
-
-def _riccati_de(horizon: float = 5.0) -> np.ndarray:
-    """``P(0)`` of the power plant's Riccati differential equation from ``P(T) = 2 I``."""
-    def rde(_t: float, p: np.ndarray) -> np.ndarray:
-        p = p.reshape(4, 4)
-        return -(A.T @ p + p @ A + Q - p @ B @ B.T @ p).ravel()
-
-    return scipy.integrate.solve_ivp(rde, (horizon, 0.0), (2.0 * Q).ravel(), rtol=1e-12,
-                                     atol=1e-14).y[:, -1].reshape(4, 4)
-
-
 def _model_based_pi() -> np.ndarray:
     """Abu-Khalaf & Lewis's model-based policy iteration on the same plant (weights of
     V* = x1^2/2 + x2^2)."""
@@ -140,9 +130,8 @@ def _model_based_pi() -> np.ndarray:
 def _model_free_hdp() -> np.ndarray:
     """Model-free HDP's critic weights on the Nevistić-Primbs plant (RK4 at 0.02 s)."""
     model, dt = hjb_example(), 0.02
-    return hdp_model_free(lambda x, u: rk4(lambda z: model(z, u), x, dt), model.g, np.eye(2),
-                          1.0, polynomial_basis(2, 2), odd_polynomial_basis(2, 3), 1.0, dt
-                          ).weights
+    return hdp_model_free(sampled(model, dt), model.g, np.eye(2), 1.0, polynomial_basis(2, 2),
+                          odd_polynomial_basis(2, 3), 1.0, dt).weights
 
 
 def _games() -> dict[str, tuple[Callable[[], Any], Callable[[], np.ndarray], str, float]]:
@@ -152,12 +141,8 @@ def _games() -> dict[str, tuple[Callable[[], Any], Callable[[], np.ndarray], str
     problem (T = 5 s) and the model-free HDP on the Nevistić-Primbs plant (V* known; the
     sampled problem's O(dt) bias)."""
     f16 = (F16_A, F16_B, F16_E, np.eye(3), 1.0, 1.0)
-    k_lqr = B.T @ scipy.linalg.solve_continuous_are(A, B, Q, R)
-
-    sof = hinf_static_output_feedback(A, B, SOF_OUTPUTS, POWER_PLANT_E, Q, R, 20.0)
-
-    def load(x: np.ndarray) -> np.ndarray:
-        return np.broadcast_to(POWER_PLANT_E, np.shape(x)[:-1] + POWER_PLANT_E.shape)
+    k_lqr = B.T @ care()
+    sof = hinf_static_output_feedback(A, B, POWER_PLANT_MEASURED, POWER_PLANT_E, Q, R, 20.0)
 
     return {
         "game_value_iteration": (lambda: game_value_iteration(*f16).p, game_riccati,
@@ -166,7 +151,7 @@ def _games() -> dict[str, tuple[Callable[[], Any], Callable[[], np.ndarray], str
                                   "scipy augmented DARE", 1e-8),
         "game_dhp": (lambda: game_dhp(*f16).p, game_riccati, "scipy augmented DARE", 1e-8),
         "hinf_static_output_feedback": (
-            lambda: hinf_static_output_feedback(A, B, SOF_OUTPUTS, POWER_PLANT_E, Q, R,
+            lambda: hinf_static_output_feedback(A, B, POWER_PLANT_MEASURED, POWER_PLANT_E, Q, R,
                                                 20.0).p,
             lambda: scipy.linalg.solve_continuous_are(A, np.hstack([B, POWER_PLANT_E]),
                                                       Q + sof.l.T @ sof.l,
@@ -174,13 +159,15 @@ def _games() -> dict[str, tuple[Callable[[], Any], Callable[[], np.ndarray], str
             "scipy CARE, final L", 1e-8),
         "hji_policy_iteration": (
             lambda: symmetric_from_weights(hji_policy_iteration(
-                linear_model(A, B), load, Q, R, 5.0, polynomial_basis(4, 2), 1.0,
+                linear_model(A, B), load_input, Q, R, 5.0, polynomial_basis(4, 2), 1.0,
                 lambda x: -k_lqr @ x, samples=100, inner=500).weights, 4),
             lambda: ct_game_riccati(5.0), "scipy game CARE", 1e-8),
         "finite_horizon_hjb": (
             lambda: symmetric_from_weights(finite_horizon_hjb(
                 linear_model(A, B), Q, R, polynomial_basis(4, 2), 1.0, 5.0, terminal=2.0 * Q,
-                samples=60).weights(0.0), 4), _riccati_de, "scipy solve_ivp RDE", 1e-6),
+                samples=60).weights(0.0), 4),
+            lambda: riccati_differential(5.0, 2.0 * Q)(0.0).reshape(4, 4), "scipy solve_ivp RDE",
+            1e-6),
         "hdp_model_free": (_model_free_hdp, _model_based_pi, "model-based PI", 0.02),
     }
 

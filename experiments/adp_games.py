@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.integrate
 import scipy.linalg
 
 from plantlab.controllers.adp.basis import IterateHistory, symmetric_from_weights, value_kernel
@@ -51,7 +50,7 @@ from plantlab.controllers.adp.output_feedback import hinf_norm, hinf_static_outp
 from plantlab.experiments.framework import Context, Experiment, Result
 from plantlab.experiments.tables import markdown_table, record
 from plantlab.plants.figures import plt, save_figure
-from plantlab.plants.integrators import rk4, zoh
+from plantlab.plants.integrators import zoh
 from plantlab.plants.nominal import linear_model
 from plantlab.studies.adp import (
     F16_A,
@@ -62,8 +61,10 @@ from plantlab.studies.adp import (
     POWER_PLANT_A,
     POWER_PLANT_B,
     POWER_PLANT_E,
+    POWER_PLANT_MEASURED,
     Q,
     R,
+    care,
     collocation_optimum,
     ct_game_riccati,
     ct_game_riccati_minimum_gamma,
@@ -71,6 +72,9 @@ from plantlab.studies.adp import (
     game_riccati,
     hjb_example,
     hji_example,
+    load_input,
+    riccati_differential,
+    sampled,
 )
 
 LABELS = {"value_iteration": "value iteration", "policy_iteration": "policy iteration",
@@ -83,20 +87,15 @@ def _rel(p: np.ndarray, ref: np.ndarray) -> float:
     return float(np.linalg.norm(p - ref) / np.linalg.norm(ref))
 
 
-def _load(x: np.ndarray) -> np.ndarray:
-    return np.broadcast_to(POWER_PLANT_E, np.shape(x)[:-1] + POWER_PLANT_E.shape)
-
-
 def ct_games(gamma: float, rtol: float, seed: int) -> tuple[dict[str, Any], IterateHistory]:
     """The HJI policy iteration on the power plant and the nonlinear example."""
     plant = linear_model(POWER_PLANT_A, POWER_PLANT_B, "power plant")
-    k_lqr = POWER_PLANT_B.T @ scipy.linalg.solve_continuous_are(POWER_PLANT_A, POWER_PLANT_B,
-                                                                 Q, R)
+    k_lqr = POWER_PLANT_B.T @ care()
     basis = polynomial_basis(4, 2)
-    res = hji_policy_iteration(plant, _load, Q, R, gamma, basis, 1.0, lambda x: -k_lqr @ x,
+    res = hji_policy_iteration(plant, load_input, Q, R, gamma, basis, 1.0, lambda x: -k_lqr @ x,
                                samples=100, inner=500, seed=seed)
     reference = ct_game_riccati(gamma)
-    reached, _ = hji_minimum_gamma(plant, _load, Q, R, basis, 1.0, lambda x: -k_lqr @ x,
+    reached, _ = hji_minimum_gamma(plant, load_input, Q, R, basis, 1.0, lambda x: -k_lqr @ x,
                                    rtol=rtol, samples=100, inner=5000, seed=seed)
     bound = ct_game_riccati_minimum_gamma()
     ex = hji_example()
@@ -163,13 +162,7 @@ def finite_horizon_case(seed: int, degrees: tuple[int, ...], intervals: int
                                 polynomial_basis(4, 2), 1.0, horizon, terminal=s_lin,
                                 samples=60, seed=seed)
 
-    def rde(_t: float, p: np.ndarray) -> np.ndarray:
-        p = p.reshape(4, 4)
-        return -(POWER_PLANT_A.T @ p + p @ POWER_PLANT_A + Q
-                 - p @ POWER_PLANT_B @ np.linalg.solve(R, POWER_PLANT_B.T) @ p).ravel()
-
-    riccati = scipy.integrate.solve_ivp(rde, (horizon, 0.0), s_lin.ravel(), rtol=1e-12,
-                                        atol=1e-14, dense_output=True)
+    riccati = riccati_differential(horizon, s_lin)
     case = FINITE_HORIZON
     model, s_nl = hjb_example(), case["terminal"] * np.eye(2)
     optimum = collocation_optimum(model, np.eye(2), np.eye(1), s_nl, case["horizon"],
@@ -182,7 +175,7 @@ def finite_horizon_case(seed: int, degrees: tuple[int, ...], intervals: int
         costs[str(degree)] = result.closed_loop_cost(case["x0"], np.eye(2), s_nl)
     return {
         "riccati_max_rel_err": max(
-            _rel(symmetric_from_weights(linear.weights(t), 4), riccati.sol(t).reshape(4, 4))
+            _rel(symmetric_from_weights(linear.weights(t), 4), riccati(t).reshape(4, 4))
             for t in np.linspace(0.0, horizon, 51)),
         "riccati_horizon": horizon,
         "weights_ode_evaluations": linear.evaluations,
@@ -195,19 +188,14 @@ def finite_horizon_case(seed: int, degrees: tuple[int, ...], intervals: int
 
 def output_feedback_and_model_free(seed: int) -> dict[str, Any]:
     """The power plant's H-infinity static output feedback and the model-free HDP."""
-    c = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
-    gamma = 20.0
+    c, gamma = POWER_PLANT_MEASURED, 20.0
     sof = hinf_static_output_feedback(POWER_PLANT_A, POWER_PLANT_B, c, POWER_PLANT_E, Q, R,
                                       gamma)
     gain = sof.k @ c
     norm = hinf_norm(POWER_PLANT_A - POWER_PLANT_B @ gain, POWER_PLANT_E,
                      np.vstack([Q, -gain]))
     model, dt = hjb_example(), 0.02
-
-    def measured(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return rk4(lambda z: model(z, u), x, dt)
-
-    hdp = hdp_model_free(measured, model.g, np.eye(2), 1.0, polynomial_basis(2, 2),
+    hdp = hdp_model_free(sampled(model, dt), model.g, np.eye(2), 1.0, polynomial_basis(2, 2),
                          odd_polynomial_basis(2, 3), 1.0, dt, seed=seed)
     x0 = np.array([[0.8, -0.6], [-0.5, 0.9]])
     optimal = closed_loop_cost(model, lambda x: -(np.cos(2 * x[:, 0]) + 2)[:, None]

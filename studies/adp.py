@@ -9,13 +9,16 @@ and our model-free Q-learning cases on the MuJoCo cart-pole and helicopter.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import scipy.integrate
 import scipy.linalg
 
 from plantlab.controllers.adp.basis import bisect_gamma
 from plantlab.plants.arrays import components, matrix, namespace, stack
+from plantlab.plants.integrators import rk4
 from plantlab.plants.linear import LinearPlant
 from plantlab.plants.nominal import ControlAffineModel
 
@@ -26,6 +29,8 @@ POWER_PLANT_B = np.array([[0.0], [0.0], [13.736], [0.0]])
 POWER_PLANT_E = np.array([[-8.0], [0.0], [0.0], [0.0]])
 """Its load disturbance input (ours, for the CT game): the load change enters the frequency
 deviation ``x1`` with ``-Kp/Tp``, the negative of the generator's ``A[0, 1] = Kp/Tp``."""
+POWER_PLANT_MEASURED = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+"""The outputs of the static output-feedback case (ours): ``x2`` and ``x3`` only."""
 Q, R = np.eye(4), np.eye(1)
 X0 = np.array([1.0, 0.5, -0.5, 0.2])
 """Initial state of the CT-HDP trajectory (ours)."""
@@ -163,6 +168,32 @@ def collocation_optimum(model: ControlAffineModel, q: np.ndarray, r: np.ndarray,
     opti.minimize(cost)
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": 1e-10})
     return float(opti.solve().value(cost))
+
+
+def load_input(x: np.ndarray) -> np.ndarray:
+    """The power plant's load input ``k(x) = E`` for a batch of states (batch-first)."""
+    return np.broadcast_to(POWER_PLANT_E, np.shape(x)[:-1] + POWER_PLANT_E.shape)
+
+
+def sampled(model: ControlAffineModel, dt: float) -> Callable[[np.ndarray, np.ndarray],
+                                                              np.ndarray]:
+    """``step(x, u)``: one RK4 sample of ``model`` with ``u`` held, for batches (a plant
+    seen only through its transitions, for the model-free methods)."""
+    return lambda x, u: rk4(lambda z: model(z, u), x, dt)
+
+
+def riccati_differential(horizon: float, terminal: np.ndarray) -> Any:
+    """The power plant's Riccati differential equation ``-P' = A'P + PA + Q - P B R^-1 B'P``
+    from ``P(T) = terminal``, integrated backwards by scipy (``solve_ivp``, dense output:
+    ``P(t) = sol(t).reshape(4, 4)``)."""
+    a, b = POWER_PLANT_A, POWER_PLANT_B
+
+    def rde(_t: float, p: np.ndarray) -> np.ndarray:
+        p = p.reshape(4, 4)
+        return -(a.T @ p + p @ a + Q - p @ b @ np.linalg.solve(R, b.T) @ p).ravel()
+
+    return scipy.integrate.solve_ivp(rde, (horizon, 0.0), np.asarray(terminal).ravel(),
+                                     rtol=1e-12, atol=1e-14, dense_output=True).sol
 
 
 def care() -> np.ndarray:

@@ -12,6 +12,7 @@ from plantlab.controllers.adp.discrete import ad_dhp, linear_step, q_learning
 from plantlab.controllers.adp.hinf import game_dhp, game_policy_iteration, game_value_iteration
 from plantlab.controllers.adp.hji import hji_minimum_gamma, hji_policy_iteration
 from plantlab.controllers.adp.nonlinear import polynomial_basis
+from plantlab.controllers.adp.output_feedback import hinf_norm
 from plantlab.plants.integrators import zoh
 from plantlab.plants.nominal import linear_model
 from plantlab.studies.adp import (
@@ -21,10 +22,14 @@ from plantlab.studies.adp import (
     POWER_PLANT_A,
     POWER_PLANT_B,
     POWER_PLANT_E,
+    POWER_PLANT_MEASURED,
+    care,
     ct_game_riccati,
     ct_game_riccati_minimum_gamma,
     game_riccati,
     hji_example,
+    load_input,
+    riccati_differential,
 )
 
 Q3, Q4, R1 = np.eye(3), np.eye(4), np.eye(1)
@@ -35,21 +40,8 @@ def rel(x, ref):
     return np.linalg.norm(x - ref) / np.linalg.norm(ref)
 
 
-def load(x):
-    return np.broadcast_to(POWER_PLANT_E, np.shape(x)[:-1] + POWER_PLANT_E.shape)
-
-
 def lqr_gain():
-    p = scipy.linalg.solve_continuous_are(POWER_PLANT_A, POWER_PLANT_B, Q4, R1)
-    return POWER_PLANT_B.T @ p
-
-
-def hinf_norm_below(a_cl, e, c, gamma):
-    """Bounded real lemma: for a Hurwitz ``a_cl``, ``||c (sI - a_cl)^-1 e||_inf < gamma``
-    iff the Hamiltonian has no eigenvalue on the imaginary axis."""
-    assert np.linalg.eigvals(a_cl).real.max() < 0
-    ham = np.block([[a_cl, e @ e.T / gamma**2], [-c.T @ c, -a_cl.T]])
-    return np.abs(np.linalg.eigvals(ham).real).min() > 1e-9
+    return POWER_PLANT_B.T @ care()
 
 
 # ------------------------------------------------------------------------- CT: the HJI
@@ -58,7 +50,7 @@ def test_hji_policy_iteration_is_the_game_care_on_a_linear_plant(gamma):
     """With a quadratic basis the value equation is exact: the limit is scipy's game CARE
     (inputs [B E], weight diag(R, -gamma^2)) to 1e-8, from the LQR control."""
     k = lqr_gain()
-    res = hji_policy_iteration(PLANT, load, Q4, R1, gamma, polynomial_basis(4, 2), 1.0,
+    res = hji_policy_iteration(PLANT, load_input, Q4, R1, gamma, polynomial_basis(4, 2), 1.0,
                                lambda x: -k @ x, samples=100, inner=500)
     assert res.converged
     assert rel(symmetric_from_weights(res.weights, 4), ct_game_riccati(gamma)) < 1e-8
@@ -75,7 +67,7 @@ def test_hji_policy_iteration_refuses_a_control_with_too_large_a_gain():
     admissible value."""
     k = lqr_gain()
     with pytest.raises(ADPError, match="not admissible"):
-        hji_policy_iteration(PLANT, load, Q4, R1, 3.0, polynomial_basis(4, 2), 1.0,
+        hji_policy_iteration(PLANT, load_input, Q4, R1, 3.0, polynomial_basis(4, 2), 1.0,
                              lambda x: -k @ x, samples=100)
 
 
@@ -87,14 +79,14 @@ def test_hji_minimum_gamma_approaches_the_riccati_bound_from_above():
     assert 2.52 < ct_game_riccati_minimum_gamma() < 2.53
     hi = ct_game_riccati_minimum_gamma()
     k = lqr_gain()
-    gamma, res = hji_minimum_gamma(PLANT, load, Q4, R1, polynomial_basis(4, 2), 1.0,
+    gamma, res = hji_minimum_gamma(PLANT, load_input, Q4, R1, polynomial_basis(4, 2), 1.0,
                                    lambda x: -k @ x, rtol=1e-3, samples=100, inner=5000)
     assert hi < gamma < 1.05 * hi
     gain = POWER_PLANT_B.T @ symmetric_from_weights(res.weights, 4)
     c = np.vstack([Q4, -gain])
-    assert hinf_norm_below(POWER_PLANT_A - POWER_PLANT_B @ gain, POWER_PLANT_E, c, gamma)
-    assert not hinf_norm_below(POWER_PLANT_A - POWER_PLANT_B @ gain, POWER_PLANT_E, c,
-                               0.999 * hi)
+    norm = hinf_norm(POWER_PLANT_A - POWER_PLANT_B @ gain, POWER_PLANT_E, c)
+    assert norm < gamma
+    assert norm >= 0.999 * hi
 
 
 def test_hji_policy_iteration_finds_the_closed_form_value_of_a_nonlinear_game():
@@ -119,7 +111,7 @@ def test_hji_policy_iteration_finds_the_closed_form_value_of_a_nonlinear_game():
 
 def test_hji_policy_iteration_checks_its_arguments():
     k = lqr_gain()
-    args = (PLANT, load, Q4, R1)
+    args = (PLANT, load_input, Q4, R1)
     with pytest.raises(ADPError, match="gamma"):
         hji_policy_iteration(*args, 0.0, polynomial_basis(4, 2), 1.0, lambda x: -k @ x)
     with pytest.raises(ADPError, match="disturbance matrix"):
@@ -200,7 +192,6 @@ def test_finite_horizon_weights_are_the_riccati_differential_equation():
     """Linear plant, quadratic basis: w(t) is the RDE's P(t) (scipy solve_ivp backwards
     from P(T) = S) to 1e-6 relative over [0, T], and the closed loop's cost from x0 is
     V(x0, 0)."""
-    import scipy.integrate
 
     from plantlab.controllers.adp.finite_horizon import finite_horizon_hjb
 
@@ -208,19 +199,13 @@ def test_finite_horizon_weights_are_the_riccati_differential_equation():
     res = finite_horizon_hjb(PLANT, Q4, R1, polynomial_basis(4, 2), 1.0, horizon,
                              terminal=s_mat, samples=60)
 
-    def rde(_t, p):
-        p = p.reshape(4, 4)
-        return -(POWER_PLANT_A.T @ p + p @ POWER_PLANT_A + Q4
-                 - p @ POWER_PLANT_B @ POWER_PLANT_B.T @ p).ravel()
-
-    ref = scipy.integrate.solve_ivp(rde, (horizon, 0.0), s_mat.ravel(), rtol=1e-12,
-                                    atol=1e-14, dense_output=True)
+    ref = riccati_differential(horizon, s_mat)
     for t in np.linspace(0.0, horizon, 11):
-        p_t = ref.sol(t).reshape(4, 4)
+        p_t = ref(t).reshape(4, 4)
         assert rel(symmetric_from_weights(res.weights(t), 4), p_t) < 1e-6
     x0 = np.array([1.0, 0.5, -0.5, 0.2])
     assert res.closed_loop_cost(x0, Q4, s_mat) == pytest.approx(
-        x0 @ ref.sol(0.0).reshape(4, 4) @ x0, rel=1e-8)
+        x0 @ ref(0.0).reshape(4, 4) @ x0, rel=1e-8)
     with pytest.raises(ADPError, match="outside the horizon"):
         res.weights(horizon + 1.0)
     with pytest.raises(ADPError, match="horizon"):
@@ -254,7 +239,7 @@ def test_hinf_static_output_feedback_meets_the_theorem_and_the_gain_bound():
     equation, and the closed loop's H-infinity norm from the load is below gamma."""
     from plantlab.controllers.adp.output_feedback import hinf_static_output_feedback
 
-    c = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    c = POWER_PLANT_MEASURED
     res = hinf_static_output_feedback(POWER_PLANT_A, POWER_PLANT_B, c, POWER_PLANT_E, Q4, R1,
                                       20.0)
     a, b, e, p, l = POWER_PLANT_A, POWER_PLANT_B, POWER_PLANT_E, res.p, res.l
@@ -262,7 +247,7 @@ def test_hinf_static_output_feedback_meets_the_theorem_and_the_gain_bound():
     riccati = p @ a + a.T @ p + Q4 + p @ e @ e.T @ p / 400.0 - p @ b @ b.T @ p + l.T @ l
     assert np.abs(riccati).max() < 1e-8 * np.abs(p).max()
     gain = res.k @ c
-    assert hinf_norm_below(a - b @ gain, e, np.vstack([Q4, -gain]), 20.0)
+    assert hinf_norm(a - b @ gain, e, np.vstack([Q4, -gain])) < 20.0
     with pytest.raises(ADPError, match="full row rank"):
         hinf_static_output_feedback(a, b, np.vstack([c, c]), e, Q4, R1, 20.0)
     with pytest.raises(ADPError, match="no stabilising solution"):
@@ -281,7 +266,7 @@ def test_helicopter_output_feedback_bounds_the_gain_and_needs_every_state():
     gain = des["result"].k @ des["c"]
     cz = np.vstack([np.diag(np.sqrt(np.diag(des["q"]))),
                     -np.diag(np.sqrt(np.diag(des["r"]))) @ gain])  # both weights diagonal
-    assert hinf_norm_below(des["a"] - des["b"] @ gain, des["d"], cz, des["gamma"])
+    assert hinf_norm(des["a"] - des["b"] @ gain, des["d"], cz) < des["gamma"]
     for left_out in range(8):
         c = np.delete(np.eye(8), left_out, axis=0)
         with pytest.raises(ADPError):
@@ -292,8 +277,6 @@ def test_helicopter_output_feedback_bounds_the_gain_and_needs_every_state():
 def test_hinf_norm_is_the_peak_of_the_frequency_response():
     """The bounded-real-lemma bisection against a dense frequency sweep of the largest
     singular value (which can only miss the peak from below)."""
-    from plantlab.controllers.adp.output_feedback import hinf_norm
-
     a, e = POWER_PLANT_A - POWER_PLANT_B @ lqr_gain(), POWER_PLANT_E
     c = np.vstack([Q4, -lqr_gain()])
     omega = np.logspace(-3, 3, 20001)
@@ -316,14 +299,10 @@ def test_model_free_hdp_reaches_the_known_value_of_the_nevistic_primbs_plant():
         hdp_model_free,
         odd_polynomial_basis,
     )
-    from plantlab.plants.integrators import rk4
-    from plantlab.studies.adp import hjb_example
+    from plantlab.studies.adp import hjb_example, sampled
 
     model, dt = hjb_example(), 0.02
-
-    def measured(x, u):
-        return rk4(lambda z: model(z, u), x, dt)
-
+    measured = sampled(model, dt)
     res = hdp_model_free(measured, model.g, np.eye(2), 1.0, polynomial_basis(2, 2),
                          odd_polynomial_basis(2, 3), 1.0, dt, seed=0)
     assert res.converged
