@@ -87,7 +87,11 @@ def _rel(p: np.ndarray, ref: np.ndarray) -> float:
     return float(np.linalg.norm(p - ref) / np.linalg.norm(ref))
 
 
-def ct_games(gamma: float, rtol: float, seed: int) -> tuple[dict[str, Any], IterateHistory]:
+Curves = dict[str, tuple[IterateHistory, np.ndarray]]
+"""``convergence.png``'s curves: label -> (iterates as ``P``, the exact ``P``)."""
+
+
+def ct_games(gamma: float, rtol: float, seed: int) -> tuple[dict[str, Any], Curves]:
     """The HJI policy iteration on the power plant and the nonlinear example."""
     plant = linear_model(POWER_PLANT_A, POWER_PLANT_B, "power plant")
     k_lqr = POWER_PLANT_B.T @ care()
@@ -104,7 +108,8 @@ def ct_games(gamma: float, rtol: float, seed: int) -> tuple[dict[str, Any], Iter
                                      lambda x: np.array([-x[0] - 3.0 * x[1]]), samples=400,
                                      seed=seed)
     probe = np.random.default_rng(seed + 1).uniform(-1, 1, (1000, 2))
-    history = res.history.mapped(lambda w: symmetric_from_weights(w, 4))
+    curve = {f"CT HJI policy iteration (power plant, gamma = {gamma:g})":
+             (res.history.mapped(lambda w: symmetric_from_weights(w, 4)), reference)}
     return {
         "gamma": gamma,
         "hji_rel_err": _rel(symmetric_from_weights(res.weights, 4), reference),
@@ -117,10 +122,10 @@ def ct_games(gamma: float, rtol: float, seed: int) -> tuple[dict[str, Any], Iter
         "nonlinear_value_max_abs_err": float(np.abs(nonlinear.value(probe)
                                                     - ex["value"](probe)).max()),
         "nonlinear_value_equations": len(nonlinear.history),
-    }, history
+    }, curve
 
 
-def dt_games(seed: int) -> tuple[dict[str, Any], dict[str, IterateHistory]]:
+def dt_games(seed: int) -> tuple[dict[str, Any], Curves]:
     """The F-16 game by every DT method against the augmented DARE."""
     reference = game_riccati(F16_GAMMA)
     args = (F16_A, F16_B, F16_E, np.eye(3), 1.0, F16_GAMMA)
@@ -136,10 +141,11 @@ def dt_games(seed: int) -> tuple[dict[str, Any], dict[str, IterateHistory]]:
     metrics.update({f"{name}_updates": len(res.history) for name, res in results.items()})
     histories = {name: res.history for name, res in results.items() if name != "dhp"}
     histories["dhp"] = results["dhp"].history.mapped(lambda w: 0.5 * w)
-    return metrics, histories
+    return metrics, {f"DT game {LABELS[name]} (F-16)": (h, reference)
+                     for name, h in histories.items()}
 
 
-def ad_dhp_case(seed: int) -> tuple[dict[str, Any], dict[str, IterateHistory]]:
+def ad_dhp_case(seed: int) -> tuple[dict[str, Any], Curves]:
     """AD-DHP and ADHDP (Q-learning) on the power plant at 0.1 s against the DARE."""
     ad, bd = zoh(POWER_PLANT_A, POWER_PLANT_B, 0.1)
     reference = scipy.linalg.solve_discrete_are(ad, bd, Q, R)
@@ -149,9 +155,11 @@ def ad_dhp_case(seed: int) -> tuple[dict[str, Any], dict[str, IterateHistory]]:
     for name, res in runs.items():
         metrics.update({f"{name}_rel_err": _rel(res.p, reference),
                         f"{name}_updates": res.iterations, f"{name}_samples": res.samples})
-    return metrics, {"ad_dhp": runs["ad_dhp"].history.mapped(
-                         lambda w: value_kernel(0.25 * (w + w.T), 4)),
-                     "adhdp": runs["adhdp"].history.mapped(lambda h: value_kernel(h, 4))}
+    histories = {"ad_dhp": runs["ad_dhp"].history.mapped(
+                     lambda w: value_kernel(0.25 * (w + w.T), 4)),
+                 "adhdp": runs["adhdp"].history.mapped(lambda h: value_kernel(h, 4))}
+    return metrics, {f"{LABELS[name]} (power plant, 0.1 s)": (h, reference)
+                     for name, h in histories.items()}
 
 
 def finite_horizon_case(seed: int, degrees: tuple[int, ...], intervals: int
@@ -211,7 +219,7 @@ def output_feedback_and_model_free(seed: int) -> dict[str, Any]:
             "model_free_hdp_cost_ratio_max": float(np.max(ours / optimal))}
 
 
-def plot_convergence(curves: dict[str, tuple[IterateHistory, np.ndarray]], path: Path) -> Path:
+def plot_convergence(curves: Curves, path: Path) -> Path:
     """Relative error of the iterates of every method, log scale."""
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for label, (history, reference) in curves.items():
@@ -229,18 +237,11 @@ def plot_convergence(curves: dict[str, tuple[IterateHistory, np.ndarray]], path:
 
 def run(ctx: Context) -> Result:
     """Every method against its exact reference; ``convergence.png``."""
-    ct, ct_history = ct_games(ctx["gamma"], ctx["minimum_gamma_rtol"], ctx.seed)
-    dt, dt_histories = dt_games(ctx.seed)
-    ad, ad_histories = ad_dhp_case(ctx.seed)
+    ct, ct_curve = ct_games(ctx["gamma"], ctx["minimum_gamma_rtol"], ctx.seed)
+    dt, dt_curves = dt_games(ctx.seed)
+    ad, ad_curves = ad_dhp_case(ctx.seed)
     finite = finite_horizon_case(ctx.seed, tuple(ctx["degrees"]), ctx["collocation_intervals"])
-    ad_ref = scipy.linalg.solve_discrete_are(*zoh(POWER_PLANT_A, POWER_PLANT_B, 0.1), Q, R)
-    curves = {f"CT HJI policy iteration (power plant, gamma = {ctx['gamma']:g})":
-              (ct_history, ct_game_riccati(ctx["gamma"]))}
-    curves.update({f"DT game {LABELS[name]} (F-16)": (h, game_riccati(F16_GAMMA))
-                   for name, h in dt_histories.items()})
-    curves.update({f"{LABELS[name]} (power plant, 0.1 s)": (h, ad_ref)
-                   for name, h in ad_histories.items()})
-    plot_convergence(curves, ctx.out / "convergence.png")
+    plot_convergence({**ct_curve, **dt_curves, **ad_curves}, ctx.out / "convergence.png")
     others = output_feedback_and_model_free(ctx.seed)
     return Result({"ct_game": ct, "dt_game": dt, "ad_dhp": ad, "finite_horizon": finite,
                    "others": others},

@@ -158,7 +158,8 @@ def docs_tables(folder: Path) -> dict[str, str]:
     """``Experiment.tables``: docs/rehab-arm.md's results (block ``results``): per
     controller and mode the largest ``|z1|``, ``|z2|`` and ``|tau|`` per joint and the
     violated samples."""
-    metrics = record(folder)["metrics"]
+    run = record(folder)
+    metrics = run["metrics"]
     rows = []
     for name in metrics["paper"]:
         for mode in ("paper", "physics"):
@@ -173,7 +174,7 @@ def docs_tables(folder: Path) -> dict[str, str]:
                          scored["state_constraint_violations"],
                          scored["error_bound_violations"],
                          " / ".join(f"{v:.3g}" for v in scored["max_abs_tau"])])
-    samples = round(record(folder)["settings"]["duration"] / study.SAMPLING["dt"])
+    samples = round(run["settings"]["duration"] / study.SAMPLING["dt"])
     caption = (f"Per joint (1 / 2): max |z1| (rad), max |z2| (rad/s), max |tau| (N m); "
                f"violations: samples of {samples} outside the state constraints "
                "(kc1, kc2) and the error bounds (ka, kb).")

@@ -40,15 +40,14 @@ class OutputFeedbackResult:
     l : ndarray, shape (m, n)
         The theorem's ``L``.
     history : IterateHistory
-        ``K`` per iteration with ``||L_{j+1} - L_j||_F`` as residual.
-    converged : bool
+        ``K`` per iteration with ``||L_{j+1} - L_j||_F`` as residual (the design raises
+        rather than return an unconverged gain).
     """
 
     k: np.ndarray
     p: np.ndarray
     l: np.ndarray
     history: IterateHistory
-    converged: bool
 
 
 def hinf_static_output_feedback(a: Any, b: Any, c: Any, d: Any, q: Any, r: Any, gamma: float,
@@ -102,16 +101,16 @@ def hinf_static_output_feedback(a: Any, b: Any, c: Any, d: Any, q: Any, r: Any, 
         l_new = r @ k @ c - b.T @ p
         change = float(np.linalg.norm(l_new - l))
         history.append(k, change, j + 1)
-        converged = change <= tol * (1.0 + np.linalg.norm(l))
+        done = change <= tol * (1.0 + np.linalg.norm(l))
         l = l_new
-        if converged:
+        if done:
             break
     else:
         raise ADPError(f"gamma = {gamma:.6g}: the output-feedback iteration did not converge "
                        f"in {max_iter} iterations")
     if np.linalg.eigvals(a - b @ k @ c).real.max() >= 0:
         raise ADPError(f"gamma = {gamma:.6g}: the output gain does not stabilise A - B K C")
-    return OutputFeedbackResult(k, p, l, history, True)
+    return OutputFeedbackResult(k, p, l, history)
 
 
 def hinf_norm(a: Any, d: Any, c: Any, rtol: float = 1e-9) -> float:
