@@ -15,7 +15,9 @@ iteration, DHP), the power plant's CT game under its load at gamma = 5 (HJI poli
 iteration), its H-infinity static output feedback from x2, x3 at gamma = 20, its
 fixed-final-time HJB (T = 5 s, against the Riccati differential equation), and the
 model-free HDP on the Nevistić-Primbs plant against the model-based policy iteration
-(Abu-Khalaf & Lewis) of the same value.
+(Abu-Khalaf & Lewis) of the same value, and on the MuJoCo cart-pole's pole near upright
+(physics transitions, quadratic critic) against the DARE of ``mjd_transitionFD``'s
+linearisation.
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ from plantlab.controllers.adp.nonlinear import (
     polynomial_basis,
 )
 from plantlab.controllers.adp.output_feedback import hinf_static_output_feedback
+from plantlab.plants.cartpole import pendulum_model
 from plantlab.plants.integrators import zoh
 from plantlab.plants.nominal import linear_model
 from plantlab.studies.adp import (
@@ -68,11 +71,14 @@ from plantlab.studies.adp import (
     game_riccati,
     hjb_example,
     load_input,
+    pole_lqr,
+    pole_step,
     riccati_differential,
     sampled,
 )
 from plantlab.studies.adp import POWER_PLANT_A as A
 from plantlab.studies.adp import POWER_PLANT_B as B
+from plantlab.studies.pendulum_enmpc import STAGE_Q, STAGE_R, physics_plant
 
 Q, R, TOL = np.eye(4), np.eye(1), 1e-6
 AD, BD = zoh(A, B, 0.1)
@@ -134,6 +140,19 @@ def _model_free_hdp() -> np.ndarray:
                           odd_polynomial_basis(2, 3), 1.0, dt).weights
 
 
+def _model_free_hdp_pole() -> np.ndarray:
+    """Model-free HDP's critic weights on the physics pole near upright (quadratic)."""
+    plant = physics_plant()
+    return hdp_model_free(pole_step(plant), pendulum_model(plant.params, printed=False).g,
+                          STAGE_Q, STAGE_R, polynomial_basis(2, 2), odd_polynomial_basis(2, 1),
+                          [0.05, 0.1], plant.dt).weights
+
+
+def _pole_dare() -> np.ndarray:
+    p = pole_lqr(physics_plant(), STAGE_Q, STAGE_R).p
+    return np.array([p[0, 0], 2 * p[0, 1], p[1, 1]])
+
+
 def _games() -> dict[str, tuple[Callable[[], Any], Callable[[], np.ndarray], str, float]]:
     """name -> (run to the method's own convergence, exact reference, its solver's name,
     the relative error expected): the F-16 game (gamma = 1), the power plant's CT game under
@@ -169,6 +188,8 @@ def _games() -> dict[str, tuple[Callable[[], Any], Callable[[], np.ndarray], str
             lambda: riccati_differential(5.0, 2.0 * Q)(0.0).reshape(4, 4), "scipy solve_ivp RDE",
             1e-6),
         "hdp_model_free": (_model_free_hdp, _model_based_pi, "model-based PI", 0.02),
+        "hdp_model_free_physics_pole": (_model_free_hdp_pole, _pole_dare,
+                                        "scipy DARE of mjd_transitionFD", 5e-3),
     }
 
 

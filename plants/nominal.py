@@ -87,12 +87,23 @@ class ControlAffineModel:
         PlantError
             If a state of the model is not among ``outputs``.
         """
-        outputs = list(outputs)
-        missing = [name for name in self.state_names if name not in outputs]
-        if missing:
-            raise PlantError(f"model states {', '.join(missing)} are not among the outputs "
-                             f"{', '.join(outputs)}")
-        return np.array([outputs.index(name) for name in self.state_names])
+        return output_positions(self.state_names, outputs)
+
+
+def output_positions(states: Sequence[str], outputs: Sequence[str]) -> np.ndarray:
+    """Positions of the named ``states`` among ``outputs`` (a plant's output names).
+
+    Raises
+    ------
+    PlantError
+        If a state is not among ``outputs``.
+    """
+    outputs = list(outputs)
+    missing = [name for name in states if name not in outputs]
+    if missing:
+        raise PlantError(f"model states {', '.join(missing)} are not among the outputs "
+                         f"{', '.join(outputs)}")
+    return np.array([outputs.index(name) for name in states])
 
 
 def linear_model(a: np.ndarray, b: np.ndarray, description: str = "linear"

@@ -4,7 +4,8 @@ The power plant of Wang, Zhou & Wen (1993) with ``Q = I, R = 1`` and the documen
 printed matrices (its CT-HDP result after 40 updates and its "CARE" matrix, which is the
 CT-HDP iterate 39 from ``P0 = 0``, not the converged solution); the discrete F-16
 short-period game example of Al-Tamimi, Lewis & Abu-Khalaf (2007, T = 0.1 s, gamma = 1);
-and our model-free Q-learning cases on the MuJoCo cart-pole and helicopter.
+our model-free Q-learning cases on the MuJoCo cart-pole and helicopter; and the model-free
+HDP case on the MuJoCo cart-pole's pole.
 """
 
 from __future__ import annotations
@@ -17,7 +18,11 @@ import scipy.integrate
 import scipy.linalg
 
 from plantlab.controllers.adp.basis import bisect_gamma
+from plantlab.controllers.linear import LQR
 from plantlab.plants.arrays import components, matrix, namespace, stack
+from plantlab.plants.batch import open_loop_batch
+from plantlab.plants.cartpole import CartPole
+from plantlab.plants.errors import PlantError
 from plantlab.plants.integrators import rk4
 from plantlab.plants.linear import LinearPlant
 from plantlab.plants.nominal import ControlAffineModel
@@ -65,6 +70,57 @@ MUJOCO_CASES: dict[str, dict[str, Any]] = {
 """Model-free Q-learning on the physics, per plant: the deliberately wrong model whose LQR
 is the stabilising ``K0`` Bradtke's scheme needs, the state sampling scale and the probing
 noise (input units), and the closed-loop comparison's duration (s)."""
+
+
+POLE_STATES = ("pole_angle", "pole_rate")
+"""The states of the model-free HDP case: the cart-pole's pole, ``[theta, theta']``."""
+CARTPOLE_HDP: dict[str, Any] = {
+    "region": (0.6, 1.0), "critic_degree": 4, "actor_degree": 3, "iterations": 1500,
+    "model_based_samples": 512, "duration": 5.0, "fall_angle": 1.5,
+    "starts": ((0.1, 0.0), (0.3, 0.0), (0.5, -1.0), (0.6, 0.0), (0.8, 0.0), (1.0, 0.0),
+               (-1.0, 2.0), (1.1, 0.0), (1.2, 0.0)),
+    "tilts": tuple(round(0.05 * k, 2) for k in range(1, 30)),
+}
+"""Model-free HDP on the MuJoCo cart-pole's pole (ours): the pendulum study's stage cost
+(:func:`plantlab.studies.pendulum_enmpc.stage_cost`) at its 0.01 s sample; trajectories
+start in the box ``|theta| <= 0.6 rad, |theta'| <= 1 rad/s``; a quartic critic and a
+cubic actor; the closed loops run ``duration`` s on the physics from ``starts``, and
+from rest at each of ``tilts`` (rad) for the largest tilt balanced (``|theta|`` kept below
+``fall_angle``)."""
+
+
+def pole_step(plant: CartPole) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """``step(x, u)`` on the pole states ``[theta, theta']`` of the MuJoCo cart-pole: each
+    sample starts with the cart at rest at the rail's centre, holds the force for one
+    sample on the physics (``mujoco.rollout``) and measures the pole.
+
+    Without cart damping the pole's motion does not depend on the cart's position or
+    velocity, so this is the pole's exact sampled dynamics wherever the cart is.
+
+    Raises
+    ------
+    PlantError
+        If the cart is damped (the pole would then depend on the cart's velocity).
+    """
+    if plant.params.cart_damping != 0.0:
+        raise PlantError("the pole is a subsystem of the cart-pole only without cart damping")
+
+    def step(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        rest = np.zeros(len(x))
+        full = np.column_stack([rest, x[:, 0], rest, x[:, 1]])
+        return open_loop_batch(plant, full, np.asarray(u, float)[:, None, :], nthread=1
+                               )[:, 0][:, [1, 3]]
+    return step
+
+
+def pole_lqr(plant: CartPole, q: np.ndarray, r: np.ndarray) -> LQR:
+    """The LQR of the pole block of ``plant.linearize`` (``mujoco.mjd_transitionFD`` at the
+    upright) for the sampled cost ``dt (x'Qx + u'Ru)`` on ``[theta, theta']``: the
+    reference of the model-free HDP case (same stage cost, same sample)."""
+    pole = [plant.state_signal.names.index(name) for name in POLE_STATES]
+    a, b = plant.linearize(np.zeros(plant.nx), np.zeros(plant.nu))
+    return LQR(a[np.ix_(pole, pole)], b[pole], q * plant.dt, r * plant.dt)
 
 
 def power_plant(dt: float = 0.1, **kwargs: Any) -> LinearPlant:

@@ -12,7 +12,7 @@ Two algorithms for ``x' = f(x) + g(x) u`` with cost ``integral q(x) + u'Ru dt``:
   discretisation at ``dt``: a linear-in-the-weights critic fitted by batch least squares to
   the Bellman target, and a torch MLP actor trained by gradient descent through the model.
 
-:func:`policy_controller` turns either result into a :class:`controllers.base.Controller`.
+:func:`policy_controller` turns any of the results into a :class:`controllers.base.Controller`.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from plantlab.controllers.adp.basis import (
 )
 from plantlab.controllers.base import Controller
 from plantlab.plants.integrators import rk4
-from plantlab.plants.nominal import ControlAffineModel
+from plantlab.plants.nominal import ControlAffineModel, output_positions
 
 StateCost = Callable[[np.ndarray], np.ndarray]
 
@@ -706,30 +706,52 @@ def closed_loop_cost(
 
 
 class PolicyController(Controller):
-    """``u = policy(x)`` for a learned ADP policy, the model's states ``x`` read from the
-    measurement by name (``outputs``: the plant's output names; default: the measurement
-    is the model state)."""
+    """``u = policy(x)`` for a learned ADP policy (or any state feedback), the policy's
+    states ``x`` read from the measurement at positions ``select`` (``None``: the
+    measurement is the policy's state)."""
 
     name = "adp-policy"
 
-    def __init__(self, result: PolicyIterationResult | HDPResult,
-                 outputs: Sequence[str] | None = None) -> None:
+    def __init__(self, policy: Callable[[np.ndarray], np.ndarray], select: np.ndarray | None,
+                 description: dict[str, Any]) -> None:
         super().__init__()
-        self.result = result
-        self._select = None if outputs is None else result.model.output_index(outputs)
+        self.policy, self._select, self._description = policy, select, description
 
     def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
         y = np.asarray(y, float)
-        return self.result.policy(y if self._select is None else y[self._select])
+        return self.policy(y if self._select is None else y[self._select])
 
     def describe(self) -> dict[str, Any]:
-        return {"controller": self.name, "algorithm": type(self.result).__name__,
-                "weights": self.result.weights.tolist()}
+        return {"controller": self.name, **self._description}
 
 
-def policy_controller(result: PolicyIterationResult | HDPResult,
-                      outputs: Sequence[str] | None = None) -> PolicyController:
-    """A :class:`controllers.base.Controller` applying ``result.policy`` to the output."""
-    if not isinstance(result, PolicyIterationResult | HDPResult):
+def policy_controller(result: PolicyIterationResult | HDPResult | ModelFreeHDPResult,
+                      outputs: Sequence[str] | None = None,
+                      states: Sequence[str] | None = None) -> PolicyController:
+    """A :class:`controllers.base.Controller` applying ``result.policy`` to the output.
+
+    Parameters
+    ----------
+    result
+        A policy-iteration, HDP or model-free HDP result.
+    outputs : sequence of str, optional
+        The plant's output names; the policy's states are picked from them by name.
+    states : sequence of str, optional
+        The policy's state names (default: ``result.model``'s; a model-free result has
+        no model, so it needs them with ``outputs``).
+
+    Raises
+    ------
+    ADPError
+        If ``result`` is none of these, or ``outputs`` come without ``states`` for a
+        model-free result.
+    """
+    if not isinstance(result, PolicyIterationResult | HDPResult | ModelFreeHDPResult):
         raise ADPError(f"need a policy-iteration or HDP result, got {type(result).__name__}")
-    return PolicyController(result, outputs)
+    if states is None and outputs is not None:
+        if isinstance(result, ModelFreeHDPResult):
+            raise ADPError("a model-free HDP result needs the names of its states")
+        states = result.model.state_names
+    select = None if outputs is None else output_positions(states, outputs)
+    return PolicyController(result.policy, select, {"algorithm": type(result).__name__,
+                                                    "weights": result.weights.tolist()})
