@@ -50,7 +50,7 @@ from plantlab.bench.common import emit, row
 from plantlab.bench.common import parser as bench_parser
 from plantlab.controllers.clf import CLFProblem
 from plantlab.controllers.enmpc import ENMPC, QuadraticStageCost
-from plantlab.controllers.guides import BernsteinGuide
+from plantlab.controllers.enmpc_kernel import step_functions
 from plantlab.controllers.population import Budget, CMAESOptimiser, GeneticOptimiser, Optimiser
 from plantlab.plants.rollout import rollout
 from plantlab.studies import omni_enmpc as omni
@@ -143,22 +143,6 @@ def optimiser_run(family: Family, optimiser: Optimiser, budget: Budget | None
 
 
 # ----------------------------------------------------------------- CasADi / IPOPT
-def guide_sx(guide: BernsteinGuide, x: Any, theta: Any) -> Any:
-    """Symbolic ``xi(x, theta)`` of a :class:`BernsteinGuide`, shape ``(m,)``."""
-    import casadi as ca
-
-    z = [x[i] for i in range(guide.n_states)] + [1 - ca.sum1(x)]
-    terms, rests = [], guide.order - guide.exponents.sum(axis=1)
-    for coef, exps, rest in zip(guide.coefficients, guide.exponents, rests, strict=True):
-        term = coef
-        for zi, e in zip(z, [*exps, rest], strict=True):
-            term = term * zi**int(e) if e else term
-        terms.append(term)
-    basis, nt = ca.vertcat(*terms), guide.n_terms
-    return ca.vertcat(*[ca.dot(theta[j * nt:(j + 1) * nt], basis)
-                        for j in range(guide.m_inputs)])
-
-
 def halfspace_sx(a: Any, b: Any, xi: Any) -> Any:
     """``xi - max(a.xi - b, 0) a/|a|^2``, no step where ``|a|^2 <= A_ZERO`` (``project_rows``)."""
     import casadi as ca
@@ -239,28 +223,25 @@ def projection_sx(controller: ENMPC) -> Callable[[Any, Any, Any], Any]:
 def symbolic_criterion(controller: ENMPC) -> Any:
     """``casadi.Function (theta, x0, theta_last) -> J``: ``controller.horizon_cost`` symbolically.
 
-    Same model (its batch-first ``f``, ``g`` evaluated on CasADi symbols), Euler rollout over
-    ``controller.horizon`` steps of ``T_o``, ``K_V(x) = {a.u <= b}``
-    from the quadratic CLF, the GPMN projection of the guide value, stage cost
-    ``x'Qx + u'Ru`` (a :class:`QuadraticStageCost`) and ``(theta - theta_last)' Z (...)``.
+    The compiled kernel's two step halves (:func:`controllers.enmpc_kernel.step_functions`:
+    the model's batch-first ``f``, ``g`` on CasADi symbols, ``K_V(x) = {a.u <= b}`` from the
+    quadratic CLF, the guide; the Euler step and the stage cost ``x'Qx + u'Ru`` of a
+    :class:`QuadraticStageCost`) around the symbolic GPMN projection, over
+    ``controller.horizon`` steps of ``T_o``, plus ``(theta - theta_last)' Z (...)``.
     """
     import casadi as ca
 
     if not isinstance(controller.stage_cost, QuadraticStageCost):
         raise NotImplementedError("symbolic criterion: a QuadraticStageCost")
-    n, p, clf = controller.n, controller.p, controller.problem.clf
+    n, p = controller.n, controller.p
     theta, x0, last = ca.SX.sym("theta", p), ca.SX.sym("x0", n), ca.SX.sym("theta_last", p)
-    big_p, q, r = (ca.DM(v) for v in (clf.p, controller.stage_cost.q, controller.stage_cost.r))
     project = projection_sx(controller)
+    prepare, advance = step_functions(controller)
     x, cost = x0, 0
-    model = controller.model
     for _ in range(controller.horizon):
-        f, g = model.f(x), model.g(x)
-        vx = 2 * ca.mtimes(big_p, x)
-        a, b = ca.mtimes(g.T, vx), -clf.sigma_scale * ca.dot(x, x) - ca.dot(vx, f)
-        u = project(a, b, guide_sx(controller.guide, x, theta))
-        cost += controller.T_o * (ca.bilin(q, x, x) + ca.bilin(r, u, u))
-        x = x + controller.T_o * (f + ca.mtimes(g, u))
+        f, g, a, b, xi = prepare(x, theta)
+        x, stage = advance(x, f, g, project(a, b, xi))
+        cost += stage
     d = theta - last
     cost += ca.bilin(ca.DM(controller.Z), d, d)
     return ca.Function("enmpc_criterion", [theta, x0, last], [cost])

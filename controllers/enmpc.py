@@ -35,6 +35,7 @@ import numpy as np
 
 from plantlab.controllers.base import Controller, ControllerError, as_matrix, as_vector
 from plantlab.controllers.clf import CLFProblem, project_rows
+from plantlab.controllers.enmpc_kernel import horizon_kernel, unsupported
 from plantlab.controllers.population import (
     Budget,
     CMAESOptimiser,
@@ -42,6 +43,7 @@ from plantlab.controllers.population import (
     Optimiser,
     finite_or_inf,
 )
+from plantlab.plants.errors import PlantError
 from plantlab.plants.nominal import ControlAffineModel
 
 StageCost = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -217,6 +219,11 @@ class ENMPC(IntervalPolicy):
     outputs : sequence of str, optional
         The plant's output names (the model's states are read from the measurement by
         name; default: the measurement is the model state).
+    kernel : {"auto", "numba", "numpy"}
+        How :meth:`horizon_cost` runs: the compiled kernel of
+        :mod:`plantlab.controllers.enmpc_kernel` (``"numba"``; an error if the problem has
+        no compiled form), the numpy reference (``"numpy"``), or the kernel where it
+        exists and numpy otherwise (``"auto"``, default; :attr:`kernel_reason` says why).
     """
 
     name = "enmpc"
@@ -226,9 +233,11 @@ class ENMPC(IntervalPolicy):
         T: float, T_o: float = 0.1, T_I: float = 0.1, dt: float = 0.01, Z: float = 1e-4,
         optimiser: Optimiser | None = None, bound: float = 300.0,
         budget: Budget | None = None, theta0: np.ndarray | None = None,
-        outputs: Sequence[str] | None = None,
+        outputs: Sequence[str] | None = None, kernel: str = "auto",
     ) -> None:
         super().__init__(problem, T_I, dt, outputs)
+        if kernel not in ("auto", "numba", "numpy"):
+            raise ControllerError(f"kernel must be 'auto', 'numba' or 'numpy', got {kernel!r}")
         if not (np.isfinite(bound) and bound > 0):
             raise ControllerError(f"bound must be positive and finite, got {bound}")
         self.n = self.model.n
@@ -245,6 +254,21 @@ class ENMPC(IntervalPolicy):
         self.theta0 = np.clip(np.zeros(self.p) if theta0 is None
                               else as_vector(theta0, self.p, "theta0"), *self.bounds)
         self.theta = self.theta0.copy()
+        self._kernel, self.kernel_reason = self._compile(kernel)
+
+    def _compile(self, kernel: str) -> tuple[Callable | None, str]:
+        """The compiled horizon cost (or ``None``) and what runs, with why."""
+        if kernel == "numpy":
+            return None, "numpy (asked for)"
+        reason = unsupported(self)
+        if reason is None:
+            try:
+                return horizon_kernel(self), "numba"
+            except PlantError as exc:
+                reason = str(exc)
+        if kernel == "numba":
+            raise ControllerError(f"no compiled horizon cost: {reason}")
+        return None, f"numpy ({reason})"
 
     def reset(self) -> None:
         """Forget the warm start (back to ``theta0``) and the schedule."""
@@ -252,7 +276,14 @@ class ENMPC(IntervalPolicy):
         self.theta = self.theta0.copy()
 
     def horizon_cost(self, x0: np.ndarray, thetas: np.ndarray) -> np.ndarray:
-        """ENMPC criterion for candidates ``thetas (B, p)`` from ``x0`` -> ``(B,)``."""
+        """ENMPC criterion for candidates ``thetas (B, p)`` from ``x0`` -> ``(B,)``
+        (compiled where :attr:`kernel_reason` says ``numba``)."""
+        if self._kernel is not None:
+            return self._kernel(x0, thetas, self.theta)
+        return self.reference_horizon_cost(x0, thetas)
+
+    def reference_horizon_cost(self, x0: np.ndarray, thetas: np.ndarray) -> np.ndarray:
+        """The criterion in numpy (batched over candidates): the reference of the kernel."""
         thetas = np.atleast_2d(thetas)
         x = np.repeat(np.asarray(x0, float)[None], thetas.shape[0], 0)
         cost = np.zeros(thetas.shape[0])
@@ -287,7 +318,7 @@ class ENMPC(IntervalPolicy):
         return {
             "controller": self.name, "T": self.T, "T_o": self.T_o, "T_I": self.interval,
             "dt": self.dt, "n_params": self.p, "bound": self.bound,
-            "optimiser": type(self.optimiser).__name__,
+            "optimiser": type(self.optimiser).__name__, "kernel": self.kernel_reason,
         }
 
 
