@@ -23,6 +23,13 @@ and branches as they are. The NLP is built once per family and re-solved with th
 ``(x, theta_last)``; only the solve is timed. Every optimiser's final ``theta`` is scored by
 the same numpy ``horizon_cost``.
 
+Compiled criterion (issue #15): per family, one batch of 64 candidates (normal, sd 20,
+around the first instant's warm start) through the compiled ``ENMPC.horizon_cost`` against
+``ENMPC.reference_horizon_cost`` (numpy), median of 200; the GA 50 x 50's median
+optimisation on the compiled criterion (the driving loop's) against the same GA on the
+numpy one; and the first call of the pendulum's compiled criterion in a fresh process with
+empty caches (everything compiles) against warm caches.
+
 Rows per family and optimiser: median and p99 ms per optimisation (peer: the 5 ms target for
 the pendulum, the omni controller's 60 ms budget for the omni robot) and the relative criterion
 gap to the GA on the same instants, ``(J - J_GA) / |J_GA|``, mean and median (negative: lower
@@ -40,6 +47,10 @@ median at T = 1.5, k = 1 at a closed-loop cost no worse than the GA's.
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -61,6 +72,7 @@ INSTANTS, QUICK_INSTANTS = 30, 5
 T_FINAL, QUICK_T_FINAL = 20.0, 1.0
 TARGET_MS = 5.0
 CLOSED_LOOP_REPEATS = 5
+KERNEL_BATCH, KERNEL_REPEATS = 64, 200
 HOLD_STEPS, HOLD_H = 10, 0.01
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "show_eval_warnings": False}
@@ -98,6 +110,7 @@ def closed_loop_instants(controller: ENMPC, x0: np.ndarray, count: int) -> list[
     for ``HOLD_STEPS`` RK4 steps of ``HOLD_H`` with :meth:`ENMPC.law`.
     """
     x, out = np.asarray(x0, float).copy(), []
+    controller.horizon_cost(x, controller.theta)  # load the compiled criterion before timing
     for _ in range(count):
         theta = controller.theta.copy()
         controller.update(0.0, x)
@@ -129,13 +142,15 @@ def omni_family(count: int) -> Family:
     return Family("omni", scorer, instants, ("budget", omni.CMA_BUDGET_MS))
 
 
-def optimiser_run(family: Family, optimiser: Optimiser, budget: Budget | None
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """``(ms, criterion)`` of ``optimiser`` on each instant of ``family``."""
+def optimiser_run(family: Family, optimiser: Optimiser, budget: Budget | None,
+                  reference: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """``(ms, criterion)`` of ``optimiser`` on each instant of ``family`` (``reference``:
+    on the numpy criterion instead of the compiled one)."""
     c, ms, cost = family.controller, [], []
+    criterion = c.reference_horizon_cost if reference else c.horizon_cost
     for inst in family.instants:
         c.theta = inst.theta_last.copy()
-        res = optimiser.minimise(lambda th, s=inst.x: c.horizon_cost(s, th), c.theta,
+        res = optimiser.minimise(lambda th, s=inst.x: criterion(s, th), c.theta,
                                  c.bounds, budget)
         ms.append(res.ms)
         cost.append(res.cost)
@@ -292,16 +307,58 @@ def timing_rows(prefix: str, ms: np.ndarray, peer: tuple[str, float]) -> list[di
 
 
 def family_rows(family: Family) -> list[dict[str, Any]]:
-    """GA, CMA-ES and (when available) IPOPT on ``family``'s instants."""
+    """The compiled criterion against numpy; GA, CMA-ES and (when available) IPOPT on
+    ``family``'s instants."""
     base = f"enmpc/{family.name}"
     ga_cost = np.array([i.ga_cost for i in family.instants])
-    rows = timing_rows(f"{base}/ga_50x50", np.array([i.ga_ms for i in family.instants]),
-                       family.ms_peer)
+    ga_ms = np.array([i.ga_ms for i in family.instants])
+    rows = kernel_rows(family, ga_ms) + timing_rows(f"{base}/ga_50x50", ga_ms, family.ms_peer)
     c = family.controller
     ms, cost = optimiser_run(family, c.optimiser, c.budget)
     rows += timing_rows(f"{base}/cma_es", ms, family.ms_peer)
     rows += gap_rows(f"{base}/cma_es", cost, ga_cost)
     return rows + ipopt_rows(family, ga_cost)
+
+
+def kernel_rows(family: Family, ga_ms: np.ndarray) -> list[dict[str, Any]]:
+    """The compiled horizon cost against the numpy reference: one batch of
+    ``KERNEL_BATCH`` candidates around the first instant's warm start (median of
+    ``KERNEL_REPEATS``), and the GA 50 x 50's optimisations on the same instants."""
+    c, first = family.controller, family.instants[0]
+    base = f"enmpc/{family.name}"
+    thetas = first.theta_last + np.random.default_rng(0).normal(0.0, 20.0,
+                                                                (KERNEL_BATCH, c.p))
+
+    def median_ms(criterion: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> float:
+        times = []
+        for _ in range(KERNEL_REPEATS):
+            start = time.perf_counter()
+            criterion(first.x, thetas)
+            times.append(1e3 * (time.perf_counter() - start))
+        return float(np.median(times))
+
+    c.theta = first.theta_last.copy()
+    numpy_ga_ms, _ = optimiser_run(family, GeneticOptimiser(), None, reference=True)
+    return [row(f"{base}/horizon_batch{KERNEL_BATCH}_ms", median_ms(c.horizon_cost), "ms",
+                "numpy reference", median_ms(c.reference_horizon_cost)),
+            row(f"{base}/ga_50x50/ms_median_compiled", float(np.median(ga_ms)), "ms",
+                "numpy reference", float(np.median(numpy_ga_ms)))]
+
+
+def compile_rows() -> list[dict[str, Any]]:
+    """First-call time of the pendulum's compiled criterion in a fresh process: with empty
+    caches (numba's and the generated modules', so everything compiles) against the same
+    caches warm."""
+    code = ("import time, numpy as np; start = time.perf_counter(); "
+            "from plantlab.studies import pendulum_enmpc as p; c = p.enmpc(1.5, 1); "
+            "c.horizon_cost(np.zeros(2), np.zeros((1, c.p))); "
+            "print(time.perf_counter() - start)")
+    with tempfile.TemporaryDirectory() as folder:
+        env = {**os.environ, "PLANTLAB_KERNEL_CACHE": folder, "NUMBA_CACHE_DIR": folder}
+        cold, warm = (float(subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                                           capture_output=True, text=True).stdout)
+                      for _ in range(2))
+    return [row("enmpc/kernel/first_call_s_cold_cache", cold, "s", "warm cache", warm)]
 
 
 def ipopt_rows(family: Family, ga_cost: np.ndarray) -> list[dict[str, Any]]:
@@ -351,7 +408,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
     count = QUICK_INSTANTS if quick else INSTANTS
     families = [lambda: pendulum_family(1, count), lambda: pendulum_family(2, count),
                 lambda: omni_family(count)]
-    rows = [r for make in families for r in family_rows(make())]
+    rows = compile_rows() + [r for make in families for r in family_rows(make())]
     for order in (1, 2):
         rows += closed_loop_rows(order, QUICK_T_FINAL if quick else T_FINAL,
                                  1 if quick else CLOSED_LOOP_REPEATS)
