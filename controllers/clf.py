@@ -150,6 +150,19 @@ class CLFProblem:
         (see :class:`HInfCLFProblem`)."""
         return np.zeros(np.shape(x)[0])
 
+    def symbolic_halfspace(self, x: Any, f: Any, g: Any) -> tuple[Any, Any]:
+        """``(a, b)`` of ``K_V`` at a CasADi column ``x`` with the model's ``f``, ``g`` there:
+        the compiled criterion's form of :meth:`constraint` (a quadratic CLF)."""
+        import casadi
+
+        vx = casadi.mtimes(casadi.DM(self.clf._two_p).T, x)
+        b = -self.clf.sigma_scale * casadi.dot(x, x) - casadi.dot(vx, f)
+        return casadi.mtimes(g.T, vx), b - self.symbolic_tightening(x, vx)
+
+    def symbolic_tightening(self, x: Any, vx: Any) -> Any:
+        """:meth:`tightening` at a CasADi column ``x`` with ``V_x`` there: zero here."""
+        return 0.0
+
     # ------------------------------------------------------------------ projection
     def project(self, a: np.ndarray, b: float, xi: np.ndarray) -> np.ndarray:
         """Exact Euclidean projection of ``xi`` onto ``{u : a.u <= b} ∩ U``.
@@ -306,12 +319,14 @@ class HInfCLFProblem(CLFProblem):
         if not (np.isfinite(gamma) and gamma > 0):
             raise ControllerError(f"gamma must be positive, got {gamma}")
         self.gamma = float(gamma)
+        self._e_constant: np.ndarray | None = None
         if callable(e):
             self.e = e
         else:
             emat = np.asarray(e, dtype=float)
             if emat.ndim != 2 or emat.shape[0] != clf.n:
                 raise ControllerError(f"e must have shape ({clf.n}, q), got {emat.shape}")
+            self._e_constant = emat
             self.e = lambda x: np.broadcast_to(emat, (x.shape[0],) + emat.shape)
         self.h = h
         self.d_known = None if d_known is None else np.asarray(d_known, dtype=float)
@@ -329,6 +344,21 @@ class HInfCLFProblem(CLFProblem):
             out = out + 0.5 * np.sum(hx * hx, axis=1)
         if self.d_known is not None:
             out = out + vxe @ as_vector(self.d_known, emat.shape[2], "d_known")
+        return out
+
+    def symbolic_tightening(self, x: Any, vx: Any) -> Any:
+        """:meth:`tightening` at a CasADi column ``x`` (``e`` and ``h`` must take CasADi
+        symbols, e.g. written with :mod:`plantlab.plants.arrays`)."""
+        import casadi
+
+        emat = casadi.DM(self._e_constant) if self._e_constant is not None else self.e(x)
+        vxe = casadi.mtimes(casadi.SX(emat).T, vx)
+        out = casadi.dot(vxe, vxe) / (2.0 * self.gamma**2)
+        if self.h is not None:
+            hx = casadi.vec(casadi.SX(self.h(x)))
+            out = out + 0.5 * casadi.dot(hx, hx)
+        if self.d_known is not None:
+            out = out + casadi.dot(vxe, casadi.DM(self.d_known))
         return out
 
     def describe(self) -> dict[str, Any]:

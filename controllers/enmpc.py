@@ -43,6 +43,7 @@ from plantlab.controllers.population import (
     Optimiser,
     finite_or_inf,
 )
+from plantlab.plants.arrays import is_symbolic
 from plantlab.plants.errors import PlantError
 from plantlab.plants.nominal import ControlAffineModel
 
@@ -66,7 +67,12 @@ class QuadraticStageCost:
         self.r = as_matrix(r, (r.shape[0],) * 2 if r.ndim else (1, 1), "R")
 
     def __call__(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """``l`` for ``x (B, n), u (B, m)`` -> ``(B,)`` (or scalars for single vectors)."""
+        """``l`` for ``x (B, n), u (B, m)`` -> ``(B,)`` (or scalars for single vectors, or
+        a CasADi expression for CasADi columns)."""
+        if is_symbolic(x) or is_symbolic(u):
+            import casadi
+
+            return casadi.bilin(casadi.DM(self.q), x, x) + casadi.bilin(casadi.DM(self.r), u, u)
         return (np.einsum("...i,ij,...j->...", x, self.q, x)
                 + np.einsum("...i,ij,...j->...", u, self.r, u))
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -32,6 +33,7 @@ import numpy as np
 from plantlab.controllers.clf import _A_ZERO, CLFProblem, QuadraticCLF
 from plantlab.controllers.guides import BernsteinGuide
 from plantlab.plants.compiled import HEADER, load_generated, njit_source, symbolic_model
+from plantlab.plants.errors import PlantError
 
 NONE, INTERVAL, BALL, BOX = 0, 1, 2, 3
 """Input sets ``U`` of the projection: everything, an interval (one input, a ball or a
@@ -219,21 +221,26 @@ def step_functions(controller: Any) -> tuple[casadi.Function, casadi.Function]:
       halfspace ``K_V = {u: a.u <= b}`` of the quadratic CLF and the guide value;
     - ``advance(x, f, g, u) -> (x_next, stage)``: the Euler step and ``T_o l(x, u)``.
     """
-    problem, guide, stage = controller.problem, controller.guide, controller.stage_cost
+    problem, guide = controller.problem, controller.guide
     x, f, g = symbolic_model(controller.model)
     n, m = g.shape
     theta = casadi.SX.sym("theta", guide.n_params)
-    vx = casadi.mtimes(casadi.DM(2.0 * problem.clf.p).T, x)
-    a = casadi.mtimes(g.T, vx)
-    b = -problem.clf.sigma_scale * casadi.dot(x, x) - casadi.dot(vx, f)
-    prepare = casadi.Function("prepare", [x, theta],
-                              [f, casadi.vec(g), a, b, guide_expression(guide, x, theta)])
     fs, gs, u = casadi.SX.sym("f", n), casadi.SX.sym("g", n * m), casadi.SX.sym("u", m)
+    try:
+        with warnings.catch_warnings():  # CasADi's notice on numpy calls with symbols
+            warnings.simplefilter("ignore", FutureWarning)
+            a, b = problem.symbolic_halfspace(x, f, g)
+            stage = casadi.SX(controller.stage_cost(x, u))
+    except Exception as exc:  # numpy-only code raises anything on a CasADi symbol
+        raise PlantError(f"the CLF condition or stage cost does not take CasADi symbols: "
+                         f"{exc}") from exc
+    prepare = casadi.Function("prepare", [x, theta], [f, casadi.vec(g), casadi.densify(a),
+                                                      casadi.densify(casadi.SX(b)),
+                                                      guide_expression(guide, x, theta)])
     t_o = controller.T_o
     x_next = x + t_o * (fs + casadi.mtimes(casadi.reshape(gs, n, m), u))
-    cost = t_o * (casadi.bilin(casadi.DM(stage.q), x, x) + casadi.bilin(casadi.DM(stage.r), u, u))
     advance = casadi.Function("advance", [x, fs, gs, u], [casadi.densify(x_next),
-                                                          casadi.densify(cost)])
+                                                          casadi.densify(t_o * stage)])
     return prepare, advance
 
 
@@ -276,19 +283,15 @@ change in a callee's file, so a changed helper must change the generated module'
 
 
 def unsupported(controller: Any) -> str | None:
-    """Why ``controller``'s horizon cost has no compiled form, or ``None`` if it has."""
-    from plantlab.controllers.enmpc import QuadraticStageCost
-
-    problem = controller.problem
-    if type(problem) is not CLFProblem:
-        return f"{type(problem).__name__} (only CLFProblem is compiled)"
-    if type(problem.clf) is not QuadraticCLF:
-        return f"CLF {type(problem.clf).__name__} (only QuadraticCLF is compiled)"
+    """Why ``controller``'s horizon cost has no compiled form, or ``None`` if its parts
+    have one (whether its model, CLF tightening and stage cost take CasADi symbols shows
+    when :func:`horizon_kernel` traces them)."""
+    if not isinstance(controller.problem, CLFProblem):
+        return f"{type(controller.problem).__name__} (not a CLFProblem)"
+    if type(controller.problem.clf) is not QuadraticCLF:
+        return f"CLF {type(controller.problem.clf).__name__} (only QuadraticCLF is compiled)"
     if type(controller.guide) is not BernsteinGuide:
         return f"guide {type(controller.guide).__name__} (only BernsteinGuide is compiled)"
-    if type(controller.stage_cost) is not QuadraticStageCost:
-        return (f"stage cost {type(controller.stage_cost).__name__} (only "
-                "QuadraticStageCost is compiled)")
     return None
 
 

@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 
 from plantlab.controllers.base import Controller, ControllerError, as_vector
-from plantlab.plants.nominal import ControlAffineModel
+from plantlab.plants.arrays import arcsin, clip, components, is_symbolic, matrix, namespace, stack
+from plantlab.plants.nominal import ControlAffineModel, linear_model
 
 
 def _check_gains(gains: Any, n: int, what: str) -> np.ndarray:
@@ -133,36 +134,35 @@ class HelicopterChains:
                          g * (ct * cp * dth - sp * st * dph),
                          s[..., 2], s[..., 3], -g * sp + dy, -g * cp * dph], axis=-1)
 
-    def state(self, z: np.ndarray) -> np.ndarray:
-        """The inverse ``s = T^-1(z)``."""
-        z = np.asarray(z, float)
+    def state(self, z: Any) -> Any:
+        """The inverse ``s = T^-1(z)`` (a batch, or a CasADi column: written with
+        :mod:`plantlab.plants.arrays`)."""
+        xp, c = namespace(z), components(z, 8)
         g, (dx, dy) = self.gravity, self.known
-        ph = np.arcsin(np.clip((dy - z[..., 6]) / g, -1.0, 1.0))
-        cp, sp = np.cos(ph), np.sin(ph)
-        dph = -z[..., 7] / (g * cp)
-        th = np.arcsin(np.clip((z[..., 2] - dx) / (g * cp), -1.0, 1.0))
-        dth = (z[..., 3] / g + sp * np.sin(th) * dph) / (np.cos(th) * cp)
-        return np.stack([z[..., 0], z[..., 1], z[..., 4], z[..., 5], th, dth, ph, dph], axis=-1)
+        ph = arcsin(clip((dy - c[6]) / g, -1.0, 1.0))
+        cp, sp = xp.cos(ph), xp.sin(ph)
+        dph = -c[7] / (g * cp)
+        th = arcsin(clip((c[2] - dx) / (g * cp), -1.0, 1.0))
+        dth = (c[3] / g + sp * xp.sin(th) * dph) / (xp.cos(th) * cp)
+        return stack([c[0], c[1], c[4], c[5], th, dth, ph, dph], z)
 
-    def drift(self, s: np.ndarray) -> np.ndarray:
+    def drift(self, s: Any) -> Any:
         """``a(s)``: the snaps at zero attitude acceleration, shape ``(..., 2)``."""
-        s = np.asarray(s, float)
+        xp, c = namespace(s), components(s, 8)
         g = self.gravity
-        th, dth, ph, dph = s[..., 4], s[..., 5], s[..., 6], s[..., 7]
-        st, ct, sp, cp = np.sin(th), np.cos(th), np.sin(ph), np.cos(ph)
-        return np.stack([g * (-st * cp * (dth**2 + dph**2) - 2 * ct * sp * dth * dph),
-                         g * sp * dph**2], axis=-1)
+        th, dth, ph, dph = c[4], c[5], c[6], c[7]
+        st, ct, sp, cp = xp.sin(th), xp.cos(th), xp.sin(ph), xp.cos(ph)
+        return stack([g * (-st * cp * (dth**2 + dph**2) - 2 * ct * sp * dth * dph),
+                      g * sp * dph**2], s)
 
-    def decoupling(self, s: np.ndarray) -> np.ndarray:
+    def decoupling(self, s: Any) -> Any:
         """``D(s)``, shape ``(..., 2, 2)``."""
-        s = np.asarray(s, float)
-        th, ph = s[..., 4], s[..., 6]
-        row1 = np.stack([np.cos(ph) * np.cos(th), -np.sin(ph) * np.sin(th)], axis=-1)
-        row2 = np.stack([np.zeros_like(ph), -np.cos(ph)], axis=-1)
-        return self.gravity * np.stack([row1, row2], axis=-2)
+        xp, c = namespace(s), components(s, 8)
+        th, ph, g = c[4], c[6], self.gravity
+        return matrix([[g * (xp.cos(ph) * xp.cos(th)), g * (-xp.sin(ph) * xp.sin(th))],
+                       [0.0, g * -xp.cos(ph)]], s)
 
-    def attitude_acceleration(self, s: np.ndarray, v: np.ndarray, check: bool = True
-                              ) -> np.ndarray:
+    def attitude_acceleration(self, s: Any, v: Any, check: bool = True) -> Any:
         """``alpha = D(s)^-1 (v - a(s))``, shape ``(..., 2)`` (``D`` is triangular).
 
         Raises
@@ -171,33 +171,38 @@ class HelicopterChains:
             With ``check``, where ``D`` is singular (``cos(phi) cos(theta) = 0``);
             without, such rows are not finite (for predictions of candidate laws).
         """
-        s = np.asarray(s, float)
+        symbolic = is_symbolic(s) or is_symbolic(v)
+        if not symbolic:
+            s, v = np.asarray(s, float), np.asarray(v, float)
         d = self.decoupling(s)
-        if check and np.any(np.abs(d[..., 0, 0] * d[..., 1, 1]) < 1e-9):
+        if check and not symbolic and np.any(np.abs(d[..., 0, 0] * d[..., 1, 1]) < 1e-9):
             raise ControllerError("helicopter FL is singular (cos(phi) cos(theta) = 0)")
-        rhs = np.asarray(v, float) - self.drift(s)
+        a = components(self.drift(s), 2)
+        rhs = [components(v, 2)[i] - a[i] for i in range(2)]
+        d00, d01, d11 = (d[0, 0], d[0, 1], d[1, 1]) if symbolic else (
+            d[..., 0, 0], d[..., 0, 1], d[..., 1, 1])
         with np.errstate(divide="ignore", invalid="ignore"):
-            roll = rhs[..., 1] / d[..., 1, 1]
-            pitch = (rhs[..., 0] - d[..., 0, 1] * roll) / d[..., 0, 0]
-        return np.stack([pitch, roll], axis=-1)
+            roll = rhs[1] / d11
+            pitch = (rhs[0] - d01 * roll) / d00
+        return stack([pitch, roll], s)
 
-    def disturbance_matrix(self, z: np.ndarray) -> np.ndarray:
+    def disturbance_matrix(self, z: Any) -> Any:
         """How an attitude-acceleration disturbance enters ``z'``, shape ``(..., 8, 2)``:
         the snap rows are ``D(T^-1(z))``, the others zero."""
         d = self.decoupling(self.state(z))
-        out = np.zeros(np.shape(z)[:-1] + (8, 2))
-        out[..., 3, :], out[..., 7, :] = d[..., 0, :], d[..., 1, :]
-        return out
+        symbolic = is_symbolic(z)
+        row = (lambda i, j: d[i, j]) if symbolic else (lambda i, j: d[..., i, j])
+        zero = [0.0, 0.0]
+        return matrix([zero, zero, zero, [row(0, 0), row(0, 1)], zero, zero, zero,
+                       [row(1, 0), row(1, 1)]], z)
 
     def model(self) -> ControlAffineModel:
         """``z' = A z + B v`` (two integrator chains in the coordinates :meth:`z`)."""
-        a, b = np.kron(np.eye(2), CHAIN_A), np.kron(np.eye(2), CHAIN_B)
-        return ControlAffineModel(
-            lambda z: z @ a.T, lambda z: np.broadcast_to(b, np.shape(z)[:-1] + b.shape),
+        return linear_model(
+            np.kron(np.eye(2), CHAIN_A), np.kron(np.eye(2), CHAIN_B),
+            "helicopter hover model in feedback-linearising coordinates",
             ("x", "x_rate", "x_acc", "x_jerk", "y", "y_rate", "y_acc", "y_jerk"),
-            ("x_snap", "y_snap"),
-            description="helicopter hover model in feedback-linearising coordinates",
-        )
+            ("x_snap", "y_snap"))
 
 
 class HelicopterFL(Controller):

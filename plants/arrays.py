@@ -3,7 +3,8 @@ and CasADi symbols alike.
 
 A model reads its state's components with :func:`components` and builds its results with
 :func:`stack` and :func:`matrix`; elementary functions come from :func:`namespace`
-(``numpy`` for arrays, ``casadi`` for symbols). For a numpy state of shape ``(..., n)``
+(``numpy`` for arrays, ``casadi`` for symbols), and :func:`clip` and :func:`arcsin`, whose
+names differ between the two. For a numpy state of shape ``(..., n)``
 the results have shapes ``(..., n)`` and ``(..., n, m)``; for a CasADi column ``(n, 1)``
 they are a column and an ``n x m`` matrix, which an NLP solver differentiates exactly.
 """
@@ -29,6 +30,24 @@ def namespace(x: Any) -> ModuleType:
 
         return casadi
     return np
+
+
+def clip(v: Any, lo: float, hi: float) -> Any:
+    """``v`` clipped to ``[lo, hi]`` (``numpy.clip``; ``fmin(fmax)`` for CasADi)."""
+    if is_symbolic(v):
+        import casadi
+
+        return casadi.fmin(casadi.fmax(v, lo), hi)
+    return np.clip(v, lo, hi)
+
+
+def arcsin(v: Any) -> Any:
+    """``numpy.arcsin`` (``casadi.asin`` for CasADi)."""
+    if is_symbolic(v):
+        import casadi
+
+        return casadi.asin(v)
+    return np.arcsin(v)
 
 
 def components(x: Any, n: int) -> list[Any]:

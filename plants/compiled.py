@@ -20,6 +20,7 @@ import importlib.util
 import os
 import sys
 import tempfile
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from types import ModuleType
@@ -91,7 +92,9 @@ def symbolic_model(model: ControlAffineModel) -> tuple[casadi.SX, casadi.SX, cas
     n, m = model.n, model.m
     x = casadi.SX.sym("x", n)
     try:
-        f, g = casadi.densify(casadi.SX(model.f(x))), casadi.densify(casadi.SX(model.g(x)))
+        with warnings.catch_warnings():  # CasADi's notice on numpy calls with symbols
+            warnings.simplefilter("ignore", FutureWarning)
+            f, g = casadi.densify(casadi.SX(model.f(x))), casadi.densify(casadi.SX(model.g(x)))
     except Exception as exc:  # numpy-only code raises anything on a CasADi symbol
         raise PlantError(f"model {model.description!r} does not take CasADi symbols, so it "
                          f"cannot be compiled: {exc}") from exc

@@ -106,12 +106,27 @@ def output_positions(states: Sequence[str], outputs: Sequence[str]) -> np.ndarra
     return np.array([outputs.index(name) for name in states])
 
 
-def linear_model(a: np.ndarray, b: np.ndarray, description: str = "linear"
-                 ) -> ControlAffineModel:
-    """``x' = A x + B u`` as a batch-first :class:`ControlAffineModel` (states ``x1..``,
-    inputs ``u1..``)."""
+def linear_model(a: np.ndarray, b: np.ndarray, description: str = "linear",
+                 state_names: Sequence[str] | None = None,
+                 input_names: Sequence[str] | None = None) -> ControlAffineModel:
+    """``x' = A x + B u`` as a batch-first :class:`ControlAffineModel` that also takes
+    CasADi columns (states ``x1..`` and inputs ``u1..`` unless named)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    return ControlAffineModel(lambda x: x @ a.T,
-                              lambda x: np.broadcast_to(b, np.shape(x)[:-1] + b.shape),
-                              tuple(f"x{i + 1}" for i in range(a.shape[0])),
-                              tuple(f"u{i + 1}" for i in range(b.shape[1])), description)
+
+    def f(x: np.ndarray) -> np.ndarray:
+        if is_symbolic(x):
+            import casadi
+
+            return casadi.mtimes(casadi.DM(a), x)
+        return x @ a.T
+
+    def g(x: np.ndarray) -> np.ndarray:
+        if is_symbolic(x):
+            import casadi
+
+            return casadi.DM(b)
+        return np.broadcast_to(b, np.shape(x)[:-1] + b.shape)
+
+    return ControlAffineModel(
+        f, g, tuple(state_names or (f"x{i + 1}" for i in range(a.shape[0]))),
+        tuple(input_names or (f"u{i + 1}" for i in range(b.shape[1]))), description)

@@ -79,6 +79,7 @@ from plantlab.controllers.population import (
     CMAESOptimiser,
     Optimiser,
 )
+from plantlab.plants.arrays import components, stack
 from plantlab.plants.disturbances import Periodic, Step, Sum
 from plantlab.plants.metrics import integral_cost, rms, violations
 from plantlab.plants.rollout import rollout
@@ -182,6 +183,12 @@ def fl_controller(plant: Any, pole: float = FL_POLE) -> HelicopterFL:
                         estimate_dt=plant.dt, torque_limit=plant.u_max)
 
 
+def penalised_output(z: Any) -> Any:
+    """The H-infinity output ``h(z) = OUTPUT_GAIN (x, y)`` (a batch or a CasADi column)."""
+    c = components(z, 8)
+    return OUTPUT_GAIN * stack([c[0], c[4]], z)
+
+
 def hinf_enmpc(plant: Any, optimiser: Optimiser | None = None,
                budget: Budget | None = None, clf_block: np.ndarray = P4) -> HelicopterFL:
     """The H-inf GPMN-ENMPC of the module docstring inside the FL outer loop, with the
@@ -189,7 +196,7 @@ def hinf_enmpc(plant: Any, optimiser: Optimiser | None = None,
     coordinates = chains(plant)
     problem = HInfCLFProblem(
         coordinates.model(), QuadraticCLF(np.kron(np.eye(2), clf_block), SIGMA), GAMMA,
-        coordinates.disturbance_matrix, h=lambda z: OUTPUT_GAIN * z[:, [0, 4]],
+        coordinates.disturbance_matrix, h=penalised_output,
         on_empty="steepest",
     )
     guide = BernsteinGuide(8, 1, 2, bound=THETA_BOUND, vanish_at_origin=True)

@@ -38,11 +38,13 @@ STUDIES = {
     "omni physics model (ball)": lambda: omni.enmpc(
         0, clf_problem=omni.problem(OmniRobot().nominal, 20.0), vanish_at_origin=True),
     "omni box": lambda: omni.enmpc(0, clf_problem=omni_box()),
+    "helicopter H-inf": lambda: heli.hinf_enmpc(plants.make("helicopter-nominal")).inner,
 }
 
 
 def states(controller: ENMPC, rng: np.random.Generator, size: int) -> np.ndarray:
-    return rng.uniform(-1.5, 1.5, (size, controller.n))
+    """Random model states (the helicopter's chain coordinates inside the valid attitudes)."""
+    return rng.uniform(-1.5, 1.5, (size, controller.n)) * (0.3 if controller.n == 8 else 1.0)
 
 
 @pytest.mark.parametrize("name", STUDIES)
@@ -71,6 +73,18 @@ def test_pendulum_horizon_cost_equals_numpy_to_1e12(name):
         thetas = controller.theta + rng.normal(0.0, 20.0, (128, controller.p))
         np.testing.assert_allclose(controller.horizon_cost(x0, thetas),
                                    controller.reference_horizon_cost(x0, thetas), rtol=1e-12)
+
+
+def test_helicopter_horizon_cost_equals_numpy_to_1e10():
+    """100 steps of the chains, the H-infinity tightening (disturbance matrix and output
+    traced from the study's own functions) and eq. 55's index through T^-1: rounding
+    accumulates to about 6e-12 (measured) over the horizon."""
+    controller = STUDIES["helicopter H-inf"]()
+    rng = np.random.default_rng(7)
+    z0 = np.array([0.5, 0.1, 0.2, -0.1, -0.4, 0.0, 0.3, 0.1])
+    thetas = controller.theta + rng.normal(0.0, 20.0, (64, controller.p))
+    np.testing.assert_allclose(controller.horizon_cost(z0, thetas),
+                               controller.reference_horizon_cost(z0, thetas), rtol=1e-10)
 
 
 def test_omni_horizon_cost_agrees_as_far_as_the_prediction_is_conditioned():
@@ -110,15 +124,15 @@ def test_the_projection_equals_project_rows(kind):
 
 
 def test_kernel_choice_and_fallback():
-    inner = heli.hinf_enmpc(plants.make("helicopter-nominal")).inner
-    assert inner.kernel_reason.startswith("numpy (HInfCLFProblem")
-    with pytest.raises(ControllerError, match="no compiled horizon cost"):
-        ENMPC(inner.problem, inner.guide, inner.stage_cost, T=0.5, kernel="numba")
-    with pytest.raises(ControllerError, match="kernel must be"):
-        ENMPC(inner.problem, inner.guide, inner.stage_cost, T=0.5, kernel="jax")
     reference = pendulum.enmpc(0.6)
-    numpy_only = ENMPC(reference.problem, reference.guide, reference.stage_cost, T=0.6,
-                       kernel="numpy")
+    parts = (reference.problem, reference.guide)
+    numpy_cost = ENMPC(*parts, lambda x, u: np.einsum("...i,...i->...", x, x), T=0.6)
+    assert numpy_cost.kernel_reason.startswith("numpy (the CLF condition or stage cost")
+    with pytest.raises(ControllerError, match="no compiled horizon cost"):
+        ENMPC(*parts, lambda x, u: np.einsum("...i,...i->...", x, x), T=0.6, kernel="numba")
+    with pytest.raises(ControllerError, match="kernel must be"):
+        ENMPC(*parts, reference.stage_cost, T=0.6, kernel="jax")
+    numpy_only = ENMPC(*parts, reference.stage_cost, T=0.6, kernel="numpy")
     assert numpy_only.kernel_reason == "numpy (asked for)"
     assert numpy_only.describe()["kernel"] == "numpy (asked for)"
 
