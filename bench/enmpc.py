@@ -9,7 +9,13 @@ under the controller's own GPMN law, :meth:`ENMPC.law`); 30 instants (3 s) per f
   :func:`plantlab.studies.pendulum_enmpc.enmpc` with
   T = 1.5 s and guide order k = 1, 2 (3 and 6 parameters), from x0 = (-1, 2);
 - ``omni``: SPEC §2 Ex. 2, :func:`plantlab.studies.omni_enmpc.enmpc` (T = 3 s, 21 parameters,
-  the ball ``|u| <= 20`` inside the projection), from Table 4's first initial state.
+  the ball ``|u| <= 20`` inside the projection), from Table 4's first initial state;
+- ``helicopter_hinf``: SPEC §2 Ex. 3, the H-inf GPMN-ENMPC of
+  :func:`plantlab.studies.helicopter_hinf.hinf_enmpc` on the chain coordinates (T = 2 s,
+  100 steps, 18 parameters), from the hover at the origin under the known accelerations;
+  its CMA-ES under the study's 800-evaluation budget, peer the 20 ms target; no IPOPT rows
+  (measured: about 26 s and 2000+ iterations per solve of the 100-step rollout, failing
+  on every instant).
 
 At each instant every optimiser minimises the same criterion, ``ENMPC.horizon_cost``, from the
 same warm start within ``|theta_i| <= bound``: the GA 50 x 50 (its rows are the driving loop's
@@ -57,13 +63,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from plantlab import plants
 from plantlab.bench.common import emit, row
 from plantlab.bench.common import parser as bench_parser
-from plantlab.controllers.clf import CLFProblem
-from plantlab.controllers.enmpc import ENMPC, QuadraticStageCost
+from plantlab.controllers.enmpc import ENMPC
 from plantlab.controllers.enmpc_kernel import step_functions
 from plantlab.controllers.population import Budget, CMAESOptimiser, GeneticOptimiser, Optimiser
 from plantlab.plants.rollout import rollout
+from plantlab.studies import helicopter_hinf as helicopter
 from plantlab.studies import omni_enmpc as omni
 from plantlab.studies import pendulum_enmpc as pendulum
 
@@ -71,6 +78,7 @@ T_PENDULUM = 1.5
 INSTANTS, QUICK_INSTANTS = 30, 5
 T_FINAL, QUICK_T_FINAL = 20.0, 1.0
 TARGET_MS = 5.0
+HELICOPTER_TARGET_MS = 20.0
 CLOSED_LOOP_REPEATS = 5
 KERNEL_BATCH, KERNEL_REPEATS = 64, 200
 HOLD_STEPS, HOLD_H = 10, 0.01
@@ -100,6 +108,7 @@ class Family:
     controller: ENMPC
     instants: list[Instant]
     ms_peer: tuple[str, float]
+    ipopt: bool = True
 
 
 # ----------------------------------------------------------------------- problems
@@ -140,6 +149,20 @@ def omni_family(count: int) -> Family:
     instants = closed_loop_instants(driver, np.array(omni.TABLE4[0][0], float), count)
     scorer = omni.enmpc(budget=omni.cma_budget(omni.CMA_BUDGET_MS))
     return Family("omni", scorer, instants, ("budget", omni.CMA_BUDGET_MS))
+
+
+def helicopter_family(count: int) -> Family:
+    """SPEC §2 Ex. 3's H-inf GPMN-ENMPC on the chain coordinates (T = 2 s, 100 steps, 18
+    parameters, the H-infinity tightening inside ``K_V``, eq. 55's index through ``T^-1``)
+    from the hover at the origin under the known accelerations; its CMA-ES under the
+    study's reproducible budget (800 evaluations)."""
+    controller = helicopter.hinf_enmpc(plants.make("helicopter-nominal")).inner
+    driver = helicopter.hinf_enmpc(plants.make("helicopter-nominal"),
+                                   GeneticOptimiser()).inner
+    chains = helicopter.chains(plants.make("helicopter-nominal"))
+    instants = closed_loop_instants(driver, chains.z(np.zeros(8)), count)
+    return Family("helicopter_hinf", controller, instants, ("target", HELICOPTER_TARGET_MS),
+                  ipopt=False)
 
 
 def optimiser_run(family: Family, optimiser: Optimiser, budget: Budget | None,
@@ -226,8 +249,6 @@ def ball_sx(radius: float) -> Callable[[Any, Any, Any], Any]:
 def projection_sx(controller: ENMPC) -> Callable[[Any, Any, Any], Any]:
     """The symbolic GPMN projection matching the controller's ``batch.project``."""
     problem = controller.problem
-    if type(problem).tightening is not CLFProblem.tightening:
-        raise NotImplementedError("symbolic criterion: a plain CLFProblem (no tightening)")
     if problem.u_box is None and problem.u_bound is None:
         return halfspace_sx
     if problem.u_box is None and problem.m > 1:
@@ -240,14 +261,12 @@ def symbolic_criterion(controller: ENMPC) -> Any:
 
     The compiled kernel's two step halves (:func:`controllers.enmpc_kernel.step_functions`:
     the model's batch-first ``f``, ``g`` on CasADi symbols, ``K_V(x) = {a.u <= b}`` from the
-    quadratic CLF, the guide; the Euler step and the stage cost ``x'Qx + u'Ru`` of a
-    :class:`QuadraticStageCost`) around the symbolic GPMN projection, over
+    quadratic CLF (with the H-infinity tightening), the guide; the Euler step and the stage
+    cost) around the symbolic GPMN projection, over
     ``controller.horizon`` steps of ``T_o``, plus ``(theta - theta_last)' Z (...)``.
     """
     import casadi as ca
 
-    if not isinstance(controller.stage_cost, QuadraticStageCost):
-        raise NotImplementedError("symbolic criterion: a QuadraticStageCost")
     n, p = controller.n, controller.p
     theta, x0, last = ca.SX.sym("theta", p), ca.SX.sym("x0", n), ca.SX.sym("theta_last", p)
     project = projection_sx(controller)
@@ -317,7 +336,7 @@ def family_rows(family: Family) -> list[dict[str, Any]]:
     ms, cost = optimiser_run(family, c.optimiser, c.budget)
     rows += timing_rows(f"{base}/cma_es", ms, family.ms_peer)
     rows += gap_rows(f"{base}/cma_es", cost, ga_cost)
-    return rows + ipopt_rows(family, ga_cost)
+    return rows + (ipopt_rows(family, ga_cost) if family.ipopt else [])
 
 
 def kernel_rows(family: Family, ga_ms: np.ndarray) -> list[dict[str, Any]]:
@@ -407,7 +426,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
     """All rows (module docstring); ``quick``: fewer instants, shorter closed loops."""
     count = QUICK_INSTANTS if quick else INSTANTS
     families = [lambda: pendulum_family(1, count), lambda: pendulum_family(2, count),
-                lambda: omni_family(count)]
+                lambda: omni_family(count), lambda: helicopter_family(count)]
     rows = compile_rows() + [r for make in families for r in family_rows(make())]
     for order in (1, 2):
         rows += closed_loop_rows(order, QUICK_T_FINAL if quick else T_FINAL,
