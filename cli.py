@@ -31,8 +31,8 @@ from plantlab.plants.trajectory import Trajectory, write_json
 from plantlab.plants.video import write_comparison, write_video
 from plantlab.studies import pneumatic_servo
 
-SUITES = ("plants", "identification", "nngpc", "adp", "enmpc", "robust_mpc", "envs", "video",
-          "robots", "sweeps")
+SUITES = ("plants", "identification", "nngpc", "adp", "enmpc", "optimisers", "robust_mpc",
+          "envs", "video", "robots", "sweeps")
 
 
 class UsageError(PlantlabError):

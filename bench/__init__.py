@@ -1,7 +1,7 @@
 """Speed and scale benchmarks (tables and --json), each beside a peer.
 
-Suites: ``plants``, ``identification``, ``nngpc``, ``adp``, ``enmpc``, ``robust_mpc``,
-``envs``, ``video``, ``robots`` and ``sweeps``, one module each
+Suites: ``plants``, ``identification``, ``nngpc``, ``adp``, ``enmpc``, ``optimisers``,
+``robust_mpc``, ``envs``, ``video``, ``robots`` and ``sweeps``, one module each
 (:mod:`plantlab.bench.plants`, ...).
 ``plantlab bench`` runs them all.
 """
@@ -21,6 +21,7 @@ def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
         envs,
         identification,
         nngpc,
+        optimisers,
         robots,
         robust_mpc,
         sweeps,
@@ -36,6 +37,8 @@ def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
             part = identification.run(quick)
         elif suite == "enmpc":
             part = enmpc.run(quick)
+        elif suite == "optimisers":
+            part = optimisers.run(quick)
         elif suite == "adp":
             part = adp.run(quick)
         elif suite == "robust_mpc":
