@@ -68,7 +68,7 @@ from plantlab.bench.common import emit, row
 from plantlab.bench.common import parser as bench_parser
 from plantlab.controllers.enmpc import ENMPC
 from plantlab.controllers.enmpc_kernel import step_functions
-from plantlab.controllers.population import Budget, CMAESOptimiser, GeneticOptimiser, Optimiser
+from plantlab.controllers.population import Budget, GeneticOptimiser, Optimiser
 from plantlab.plants.rollout import rollout
 from plantlab.studies import helicopter_hinf as helicopter
 from plantlab.studies import omni_enmpc as omni
@@ -136,8 +136,7 @@ def pendulum_family(order: int, count: int) -> Family:
     driver = pendulum.enmpc(T_PENDULUM, order, GeneticOptimiser())
     instants = closed_loop_instants(driver, np.array(pendulum.X0[0]), count)
     scorer = pendulum.enmpc(T_PENDULUM, order,
-                            budget=pendulum.cma_budget(T_PENDULUM, order,
-                                                       pendulum.CMA_BUDGET_MS))
+                            budget=pendulum.cma_budget(pendulum.CMA_BUDGET_MS))
     return Family(f"pendulum_T{T_PENDULUM}_k{order}", scorer, instants, ("target", TARGET_MS))
 
 
@@ -410,8 +409,8 @@ def closed_loop_rows(order: int, t_final: float, repeats: int) -> list[dict[str,
         return pendulum.cost(traj)
 
     ga = closed_loop(pendulum.enmpc(T_PENDULUM, order, GeneticOptimiser()))
-    budget = pendulum.cma_budget(T_PENDULUM, order, pendulum.CMA_BUDGET_MS)
-    cma = np.array([closed_loop(pendulum.enmpc(T_PENDULUM, order, CMAESOptimiser(seed=s),
+    budget = pendulum.cma_budget(pendulum.CMA_BUDGET_MS)
+    cma = np.array([closed_loop(pendulum.enmpc(T_PENDULUM, order, pendulum.cma_optimiser(s),
                                                budget=budget)) for s in range(repeats)])
     label = f"closed_loop_J{t_final:g}s"
     rows = [row(f"{name}/cma_es/{label}_{stat}", float(fn(cma)), "J", "ga_50x50", ga)

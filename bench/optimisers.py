@@ -152,7 +152,7 @@ def reproducible_evaluations(name: str, controller: Any) -> int:
     from plantlab.studies import helicopter_hinf, omni_enmpc, pendulum_enmpc
 
     if name.startswith("pendulum"):
-        return pendulum_enmpc.cma_budget(1.5, controller.guide.order).evaluations
+        return pendulum_enmpc.cma_budget().evaluations
     if name == "omni":
         return omni_enmpc.cma_budget().evaluations
     return helicopter_hinf.cma_budget().evaluations

@@ -329,4 +329,5 @@ def horizon_kernel(controller: Any) -> Callable[[np.ndarray, np.ndarray, np.ndar
         return module.horizon_costs(np.ascontiguousarray(x0, dtype=float),
                                     np.ascontiguousarray(np.atleast_2d(thetas), dtype=float),
                                     np.ascontiguousarray(theta_last, dtype=float), *fixed)
-    return cost
+    cost(np.zeros(controller.n), np.zeros((1, controller.p)), np.zeros(controller.p))
+    return cost  # called once above: numba compiles or loads it now, not in a timed solve

@@ -162,8 +162,9 @@ class CMAESOptimiser:
     so a purely local search can stall there) and the rest ``N(theta0, sigma0^2 I)``.
     The CMA-ES then restarts from the best scout with step ``sigma0`` and runs standard
     generations. Candidates are clipped to the bounds before evaluation (the update uses
-    the clipped points). Stops on the budget, after ``generations`` batches or when the
-    step size falls below ``tol``.
+    the clipped points). A run stops on the budget, after ``generations`` batches or when
+    the step size falls below ``tol``; up to ``restarts`` more runs then scout around the
+    best point so far (the same mix of uniform and Gaussian scouts) while the budget allows.
 
     Parameters
     ----------
@@ -181,16 +182,22 @@ class CMAESOptimiser:
         Seed (re-created per call, so equal problems give equal results).
     tol : float
         Step-size tolerance.
+    restarts : int
+        Further runs after a run ends with budget left.
     """
 
     def __init__(
         self, population: int = 48, generations: int = 10, scouts: int = 128,
         sigma0: float = 10.0, explore: float = 0.5, seed: int = 0, tol: float = 1e-3,
+        restarts: int = 0,
     ) -> None:
-        if min(population, scouts) < 4 or generations < 0 or not 0 <= explore < 1:
-            raise ControllerError("need population, scouts >= 4, generations >= 0, explore < 1")
+        if (min(population, scouts) < 4 or generations < 0 or not 0 <= explore < 1
+                or restarts < 0):
+            raise ControllerError("need population, scouts >= 4, generations >= 0, "
+                                  "explore < 1, restarts >= 0")
         self.population, self.generations, self.scouts = population, generations, scouts
         self.sigma0, self.explore, self.seed, self.tol = sigma0, explore, seed, tol
+        self.restarts = restarts
 
     def minimise(
         self, cost_batch: CostBatch, theta0: np.ndarray,
@@ -198,19 +205,36 @@ class CMAESOptimiser:
     ) -> OptimiseResult:
         """See :class:`Optimiser`."""
         start = time.perf_counter()
-        budget, rng, lo, hi, mean = _prepare(budget, self.seed, bounds, theta0, self.scouts)
-        n, lam = mean.size, self.population
+        budget, rng, lo, hi, best_theta = _prepare(budget, self.seed, bounds, theta0,
+                                                   self.scouts)
+        best_cost, evals, batch_ms = math.inf, 0, 0.0
+        for run in range(self.restarts + 1):
+            if run and not budget.allows(evals + self.scouts, _ms(start), batch_ms):
+                break
+            best_theta, best_cost, evals, batch_ms = self._run(
+                cost_batch, best_theta, best_cost, lo, hi, rng, budget, start, evals)
+        return OptimiseResult(best_theta, best_cost, evals, _ms(start))
+
+    def _run(self, cost_batch: CostBatch, centre: np.ndarray, best_cost: float,
+             lo: np.ndarray, hi: np.ndarray, rng: np.random.Generator, budget: Budget,
+             start: float, evals: int) -> tuple[np.ndarray, float, int, float]:
+        """One scouting batch around ``centre`` and the CMA-ES from its best, until the step
+        size falls below ``tol``, the generations or the budget end; the best point and
+        cost so far (the incumbent kept), the evaluations and the last batch's ms."""
+        batch_start = time.perf_counter()
+        n, lam = centre.size, self.population
         n_far = int(self.explore * self.scouts)
         scouts = np.vstack([
-            mean, rng.uniform(lo, hi, (n_far, n)),
-            mean + self.sigma0 * rng.standard_normal((self.scouts - 1 - n_far, n)),
+            centre, rng.uniform(lo, hi, (n_far, n)),
+            centre + self.sigma0 * rng.standard_normal((self.scouts - 1 - n_far, n)),
         ])
         scouts = np.clip(scouts, lo, hi)
         cost = finite_or_inf(cost_batch(scouts))
-        evals, batch_ms = self.scouts, _ms(start)  # batch time hardly depends on its size
+        evals, batch_ms = evals + self.scouts, _ms(batch_start)  # hardly depends on size
         best = int(np.argmin(cost))
-        best_theta, best_cost = scouts[best].copy(), float(cost[best])
-        mean = best_theta.copy()
+        mean = scouts[best].copy()
+        best_theta, best_cost = ((mean.copy(), float(cost[best])) if cost[best] < best_cost
+                                 else (centre.copy(), best_cost))
         mu = lam // 2
         w = math.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
         w /= w.sum()
@@ -252,7 +276,7 @@ class CMAESOptimiser:
             )
             sigma *= math.exp((cs / damps) * (np.linalg.norm(ps) / chin - 1))
             batch_ms = _ms(gen_start)
-        return OptimiseResult(best_theta, best_cost, evals, _ms(start))
+        return best_theta, best_cost, evals, batch_ms
 
 
 def _prepare(budget: Budget | None, seed: int, bounds: tuple[np.ndarray, np.ndarray],

@@ -76,11 +76,12 @@ PMN_RESULT = "infinite (converges too slowly)"
 """Table 1's entry for PMN."""
 CMA_BUDGET_MS = 4.8
 """Real-time CMA-ES budget per optimisation (target: under 5 ms, SPEC)."""
-CMA_GENERATIONS = {(0.6, 1): 8, (0.6, 2): 7, (0.8, 1): 6, (0.8, 2): 5, (1.0, 1): 5,
-                   (1.0, 2): 4, (1.5, 1): 3, (1.5, 2): 2}
-"""Reproducible CMA-ES budget: generations of 48 after the 128 scouts per ``(T, k)``, the
-median that :data:`CMA_BUDGET_MS` bought on the idle 2-core development machine (paper
-mode from ``(-1, 2)``, 5 s; 2026-12-15)."""
+CMA_GENERATIONS, CMA_RESTARTS = 20, 4
+"""Reproducible CMA-ES budget: 20 generations of 48 after the 128 scouts (1088 evaluations
+per optimisation), with up to 4 restarts inside it when a run converges early. Chosen with
+the compiled criterion (issue #15): it meets Table 1 within 5 % at T = 0.8 and 1.0 and
+stays below the document elsewhere, in paper and physics mode, in 3.2-4.4 ms median per
+optimisation on the 2-core development machine (2026-12-22, docs/clf-nmpc.md)."""
 RAIL = 1e4
 """Physics mode's rail half-length (m), beyond any cart's travel in 20 s (PMN's is the
 longest: its pole stays tilted, so the cart keeps accelerating)."""
@@ -111,22 +112,26 @@ def guide(order: int = 1) -> BernsteinGuide:
     return BernsteinGuide(2, order, 1, bound=THETA_BOUND)
 
 
-def cma_budget(T: float, order: int = 1, ms: float | None = None) -> Budget:
-    """The CMA-ES budget at horizon ``T`` and guide order: :data:`CMA_GENERATIONS`
-    (reproducible; 4 generations for other horizons), or ``ms`` of wall time per
-    optimisation (real time, varies with the machine's load)."""
+def cma_budget(ms: float | None = None) -> Budget:
+    """The CMA-ES budget: :data:`CMA_GENERATIONS` (reproducible), or ``ms`` of wall time
+    per optimisation (real time, varies with the machine's load)."""
     if ms is not None:
         return Budget(evaluations=10**6, ms=ms)
-    return Budget(evaluations=128 + 48 * CMA_GENERATIONS.get((T, order), 4))
+    return Budget(evaluations=128 + 48 * CMA_GENERATIONS)
+
+
+def cma_optimiser(seed: int = 0) -> CMAESOptimiser:
+    """The study's CMA-ES (:data:`CMA_RESTARTS` restarts)."""
+    return CMAESOptimiser(seed=seed, restarts=CMA_RESTARTS)
 
 
 def enmpc(T: float, order: int = 1, optimiser: Optimiser | None = None,
           printed: bool = False, T_I: float = 0.1, budget: Budget | None = None,
           outputs: tuple[str, ...] | None = None) -> ENMPC:
     """:class:`ENMPC` in the study's closest setting; without an ``optimiser`` the
-    default :class:`CMAESOptimiser` under :func:`cma_budget` (unless ``budget``)."""
-    if optimiser is None and budget is None:
-        budget = cma_budget(T, order)
+    study's CMA-ES (:func:`cma_optimiser`) under :func:`cma_budget` (unless ``budget``)."""
+    if optimiser is None:
+        optimiser, budget = cma_optimiser(), budget or cma_budget()
     return ENMPC(problem(printed), guide(order), stage_cost(), T, T_o=T_O, T_I=T_I, dt=DT,
                  Z=Z, optimiser=optimiser, bound=THETA_BOUND, budget=budget, outputs=outputs)
 
@@ -183,8 +188,8 @@ class Case:
                              optimiser=ga, outputs=outputs)
         if self.optimiser == "ga":
             return enmpc(self.T, self.order, ga, T_I=self.T_I, outputs=outputs)
-        return enmpc(self.T, self.order, CMAESOptimiser(seed=seed), T_I=self.T_I,
-                     budget=cma_budget(self.T, self.order, cma_ms), outputs=outputs)
+        return enmpc(self.T, self.order, cma_optimiser(seed), T_I=self.T_I,
+                     budget=cma_budget(cma_ms), outputs=outputs)
 
 
 # ----------------------------------------------------------------------------- modes

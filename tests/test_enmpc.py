@@ -109,7 +109,7 @@ def test_time_budget_is_kept_by_prediction():
 
 
 def test_cmaes_beats_ga_50x50_in_closed_loop_within_its_budget():
-    # deterministic evaluation budget (the real-time one is cma_budget(T, k, ms=4.8))
+    # deterministic evaluation budget (the real-time one is cma_budget(ms=4.8))
     budget = Budget(evaluations=128 + 10 * 48)
     cma, cma_cost = closed_loop(pendulum_enmpc(1.0, 1, CMAESOptimiser(), budget=budget), 8.0)
     ga, ga_cost = closed_loop(pendulum_enmpc(1.0, 1, GeneticOptimiser(50, 50)), 8.0)

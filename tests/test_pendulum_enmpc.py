@@ -22,13 +22,14 @@ def test_table1_paper_mode_and_pmn(quick):
     _, m = quick
     for row in m["table1"]:  # T = 0.8: SPEC's prototype came within +/-2.2 %
         # both optimisers are seeded and run under evaluation budgets (deterministic);
-        # measured: GA -2.6 %/-0.8 %, CMA-ES +1.6 %/+0.0 % (x0 = (-1, 2), (0.5, -1))
+        # measured: GA +2.2 %/+1.5 %, CMA-ES +2.5 %/+0.8 % (x0 = (-1, 2), (0.5, -1))
         assert abs(row["paper_mode"]["ga_50x50"] / row["document"] - 1) < 0.1
         assert abs(row["paper_mode"]["cma_es"] / row["document"] - 1) < 0.05
     assert 250 < m["pmn_cost_growth_from_(-1,2)"]["J(10 s)"] < 350  # SPEC: 303
-    # CMA-ES: 128 + 6 x 48 = 416 evaluations per optimisation at T = 0.8, the GA 2402
+    # CMA-ES: at most 128 + 20 x 48 = 1088 evaluations per optimisation (restarts inside
+    # the budget; measured median 1072), the GA 2402
     evaluations = m["optimiser_evaluations_median"]
-    assert evaluations["cma_es"] == 416 and evaluations["ga_50x50"] == 2402
+    assert 1000 < evaluations["cma_es"] <= 1088 and evaluations["ga_50x50"] == 2402
 
 
 def test_physics_mode_is_sane_and_reports_the_cart(quick):
