@@ -162,10 +162,17 @@ def pole_run(plant: CartPole, controller: Controller, start: tuple[float, float]
     return traj, cost if balanced else None
 
 
-def hdp_case(iterations: int, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
+def tilts(step: float) -> list[float]:
+    """Initial tilts ``step, 2 step, ...`` up to ``CARTPOLE_HDP["largest_tilt"]`` (rad)."""
+    count = int(round(CARTPOLE_HDP["largest_tilt"] / step))
+    return [round(step * k, 10) for k in range(1, count + 1)]
+
+
+def hdp_case(iterations: int, tilt_step: float, seed: int
+             ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Learn the three pole controllers, run them from every start and tilt; metrics and
     plotting data."""
-    plant = physics_plant()
+    plant, grid = physics_plant(), tilts(tilt_step)
     controllers, metrics = pole_controllers(plant, iterations, seed)
     costs, runs = {}, {}
     for name, controller in controllers.items():
@@ -173,34 +180,34 @@ def hdp_case(iterations: int, seed: int) -> tuple[dict[str, Any], dict[str, Any]
         costs[name] = [cost for _, cost in outcomes]
         runs[name] = outcomes[CARTPOLE_HDP["starts"].index((1.0, 0.0))][0]
     tilt_costs = {name: [pole_run(plant, controller, (tilt, 0.0))[1]
-                         for tilt in CARTPOLE_HDP["tilts"]]
+                         for tilt in grid]
                   for name, controller in controllers.items()}
     metrics.update({
         "starts": [list(start) for start in CARTPOLE_HDP["starts"]],
         "costs": costs,
-        "tilts": list(CARTPOLE_HDP["tilts"]),
+        "tilts": grid,
         "tilt_costs": tilt_costs,
-        "largest_tilt_balanced": {name: largest_balanced(c) for name, c in tilt_costs.items()},
+        "largest_tilt_balanced": {name: largest_balanced(grid, c)
+                                  for name, c in tilt_costs.items()},
     })
-    return metrics, {"runs": runs, "tilt_costs": tilt_costs}
+    return metrics, {"runs": runs, "tilts": grid, "tilt_costs": tilt_costs}
 
 
-def largest_balanced(costs: list[float | None]) -> float:
-    """The largest of ``CARTPOLE_HDP["tilts"]`` up to which every tilt was balanced."""
-    tilts = CARTPOLE_HDP["tilts"]
+def largest_balanced(grid: list[float], costs: list[float | None]) -> float:
+    """The largest tilt of ``grid`` up to which every tilt was balanced (cost not None)."""
     fails = [k for k, cost in enumerate(costs) if cost is None]
-    return float(tilts[fails[0] - 1]) if fails and fails[0] > 0 else (
-        0.0 if fails else float(tilts[-1]))
+    return float(grid[fails[0] - 1]) if fails and fails[0] > 0 else (
+        0.0 if fails else float(grid[-1]))
 
 
 def plot_hdp(data: dict[str, Any], path: Path) -> Path:
     """Closed-loop cost by initial tilt (gaps: fell), and the pole angle from 1 rad."""
     fig, (ax_c, ax_x) = plt.subplots(1, 2, figsize=(11, 3.8))
-    tilts = np.array(CARTPOLE_HDP["tilts"])
+    grid = data["tilts"]
     for name, costs in data["tilt_costs"].items():
         values = np.array([np.nan if c is None else c for c in costs])
-        ax_c.semilogy(tilts, values, "o-", ms=3, label=f"{HDP_LABELS[name]}, balances up to "
-                                                        f"{largest_balanced(costs):g} rad")
+        ax_c.semilogy(grid, values, "o-", ms=3, label=f"{HDP_LABELS[name]}, balances up to "
+                                                      f"{largest_balanced(grid, costs):g} rad")
         ax_x.plot(data["runs"][name].time, data["runs"][name].state[:, 1], label=HDP_LABELS[name])
     ax_c.axvspan(0, CARTPOLE_HDP["region"][0], color="0.9", label="training box")
     ax_c.set_xlabel("initial tilt (rad), at rest")
@@ -221,7 +228,8 @@ def run(ctx: Context) -> Result:
     for name in MUJOCO_CASES:
         metrics[name], data = run_case(name, ctx["iterations"], ctx.seed)
         plot(name, data, ctx.out / f"{name}_q_learning.png")
-    metrics["cartpole_hdp"], data = hdp_case(ctx["hdp_iterations"], ctx.seed)
+    metrics["cartpole_hdp"], data = hdp_case(ctx["hdp_iterations"], ctx["hdp_tilt_step"],
+                                             ctx.seed)
     plot_hdp(data, ctx.out / "cartpole_hdp.png")
     return Result(metrics, {"method": "Q-learning (Bradtke, Ydstie & Barto 1994) as in SPEC "
                                       "§4; model-free HDP (issue #16)"})
@@ -272,6 +280,7 @@ EXPERIMENT = Experiment(
             "model-free HDP on the cart-pole's pole beyond the LQR's range",
     run=run,
     mode="physics",
-    settings={"iterations": 10, "hdp_iterations": CARTPOLE_HDP["iterations"]},
-    quick={"iterations": 4, "hdp_iterations": 100},
+    settings={"iterations": 10, "hdp_iterations": CARTPOLE_HDP["iterations"],
+              "hdp_tilt_step": CARTPOLE_HDP["tilt_step"]},
+    quick={"iterations": 4, "hdp_iterations": 100, "hdp_tilt_step": 0.1},
 )

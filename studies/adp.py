@@ -79,14 +79,14 @@ CARTPOLE_HDP: dict[str, Any] = {
     "model_based_samples": 512, "duration": 5.0, "fall_angle": 1.5,
     "starts": ((0.1, 0.0), (0.3, 0.0), (0.5, -1.0), (0.6, 0.0), (0.8, 0.0), (1.0, 0.0),
                (-1.0, 2.0), (1.1, 0.0), (1.2, 0.0)),
-    "tilts": tuple(round(0.05 * k, 2) for k in range(1, 30)),
+    "tilt_step": 0.05, "largest_tilt": 1.45,
 }
 """Model-free HDP on the MuJoCo cart-pole's pole (ours): the pendulum study's stage cost
 (:func:`plantlab.studies.pendulum_enmpc.stage_cost`) at its 0.01 s sample; trajectories
 start in the box ``|theta| <= 0.6 rad, |theta'| <= 1 rad/s``; a quartic critic and a
 cubic actor; the closed loops run ``duration`` s on the physics from ``starts``, and
-from rest at each of ``tilts`` (rad) for the largest tilt balanced (``|theta|`` kept below
-``fall_angle``)."""
+from rest at tilts ``tilt_step, 2 tilt_step, ... largest_tilt`` (rad) for the largest tilt
+balanced (``|theta|`` kept below ``fall_angle``)."""
 
 
 def pole_step(plant: CartPole) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
