@@ -1,17 +1,21 @@
 """The ENMPC horizon cost as one compiled (numba) kernel.
 
-:meth:`plantlab.controllers.enmpc.ENMPC.horizon_cost` in numpy costs about a millisecond
-per batch whatever its size (numpy's per-call overhead over ``N`` prediction steps); this
-kernel runs the same criterion candidate by candidate in machine code: Euler predictions
-of the model (compiled from its own definition by :mod:`plantlab.plants.compiled`), the
-quadratic CLF's halfspace ``K_V``, the Bernstein guide, the exact GPMN projection onto
-``K_V`` intersected with nothing, an interval (one input), a ball or a box (with the
-steepest-decrease point where the set is empty), the quadratic stage cost and the
-smoothing term. The numpy path stays as the reference the tests compare this with.
+:meth:`plantlab.controllers.enmpc.ENMPC.reference_horizon_cost` in numpy costs a
+millisecond or more per batch whatever its size (numpy's per-call overhead over ``N``
+prediction steps); this kernel runs the same criterion candidate by candidate in machine
+code. Each prediction step is two generated halves (:func:`step_functions`, traced on
+CasADi symbols from the model's, the CLF problem's and the stage cost's own definitions
+and compiled by :mod:`plantlab.plants.compiled`): the model, the quadratic CLF's halfspace
+``K_V`` (with the H-infinity tightening) and the Bernstein guide; then the Euler step and
+the stage cost. Between them, the exact GPMN projection onto ``K_V`` intersected with
+nothing, an interval (one input), a ball or a box (the steepest-decrease point where the
+set is empty) is written here in numba. The numpy path stays as the reference the tests
+compare this with.
 
 Numba was chosen over JAX's ``jit`` by measurement (docs/benchmarks.md): on the pendulum's
 64-candidate batch at T = 1.5 s, JAX on this CPU took about 0.23 ms (XLA's per-operation
-cost on tiny arrays), a scalar numba loop about 0.03 ms.
+cost on tiny arrays), a hand-written scalar numba loop about 0.03 ms, this generated one
+0.06 ms.
 
 :func:`horizon_kernel` returns the kernel for an :class:`ENMPC` when its pieces have a
 compiled form (:func:`unsupported` says why not otherwise).
