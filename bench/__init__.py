@@ -52,8 +52,7 @@ def run_suites(suites: list[str], quick: bool = False, as_json: bool = False,
         elif suite == "sweeps":
             part = sweeps.run(quick)
         elif suite == "nngpc":
-            table, loop_ms = nngpc.run(quick)
-            part = nngpc.rows(table, loop_ms)
+            part = nngpc.rows(*nngpc.run(quick))
         else:
             raise ValueError(f"unknown benchmark suite {suite!r}")
         rows.extend(part)

@@ -7,13 +7,18 @@ rho=0.05, u in [-5, 5]) on the model itself following steps of increasing amplit
 minimises the same problems from the same warm start:
 
 - ``ours``: BFGS + soft line search (:mod:`controllers.optim`) as the controller runs it
-  (previous sample's inverse Hessian), and ``ours, B0=I`` (the document's start);
+  (previous sample's inverse Hessian, the compiled criterion), ``ours, B0=I`` (the
+  document's start) and ``ours, numpy criterion`` (the same as ``ours`` on
+  :meth:`GPCCriterion.reference_value_and_grad`);
 - ``scipy BFGS (analytic)``: ``scipy.optimize.minimize(method="BFGS")`` with our gradient;
 - ``scipy BFGS (FD grad)``: the same with finite-difference gradients;
 - ``LM (npccon2)``: Levenberg-Marquardt on the residual vector (NNCTRL ``npccon2`` style,
   lambda halved/doubled by the ratio of actual to predicted decrease);
 - bounded (``u`` in [-5, 5]): ours (active set), ``L-BFGS-B`` and CasADi/IPOPT (exact
   Hessian).
+
+The criterion itself: median time of one ``value_and_grad`` (compiled) against
+``reference_value_and_grad`` (numpy) over the recorded problems.
 
 Per solver: median and p99 solve time (ms), mean iterations and criterion evaluations, the
 largest and p99 relative cost gap to the best peer (not ours) on each problem,
@@ -184,11 +189,12 @@ def solve_all(model: NNARXModel, problems: list[dict[str, Any]]) -> dict[str, di
     opts = reference.options
     ipopt = _casadi_solver(model, crit)
 
-    def ours(x0: np.ndarray, hessian: np.ndarray | None, limits: LinearConstraints | None
+    def ours(x0: np.ndarray, hessian: np.ndarray | None, limits: LinearConstraints | None,
+             criterion: Callable[[np.ndarray], tuple[float, np.ndarray]] = crit.value_and_grad
              ) -> Callable[[], tuple[np.ndarray, int, int]]:
         def run() -> tuple[np.ndarray, int, int]:
-            r = minimize_bfgs(crit.value_and_grad, x0, constraints=limits,
-                              inverse_hessian=hessian, **opts)
+            r = minimize_bfgs(criterion, x0, constraints=limits, inverse_hessian=hessian,
+                              **opts)
             return r.x, r.iterations, r.evaluations
         return run
 
@@ -217,6 +223,8 @@ def solve_all(model: NNARXModel, problems: list[dict[str, Any]]) -> dict[str, di
         runs = {
             ("free", "ours"): ours(warm, item["hessian"], None),
             ("free", "ours, B0=I"): ours(warm, None, None),
+            ("free", "ours, numpy criterion"): ours(warm, item["hessian"], None,
+                                                   crit.reference_value_and_grad),
             ("free", "scipy BFGS (analytic)"): scipy_min(
                 warm, fun=value_grad, jac=True, method="BFGS", options={"gtol": 1e-9}),
             ("free", "scipy BFGS (FD grad)"): scipy_min(
@@ -245,6 +253,24 @@ def solve_all(model: NNARXModel, problems: list[dict[str, Any]]) -> dict[str, di
     return results
 
 
+def criterion_us(model: NNARXModel, problems: list[dict[str, Any]]) -> tuple[float, float]:
+    """Median microseconds of one criterion + gradient, compiled and numpy, at each
+    recorded problem's warm start (best of 20 calls per problem)."""
+    crit = NNGPC(model, model.metadata.get("dt", 0.1)).criterion
+    times: tuple[list[float], list[float]] = ([], [])
+    for item in problems:
+        crit.set_problem(*item["problem"])
+        for fn, out in zip((crit.value_and_grad, crit.reference_value_and_grad), times,
+                           strict=True):
+            best = np.inf
+            for _ in range(20):
+                start = time.perf_counter()
+                fn(item["warm"])
+                best = min(best, time.perf_counter() - start)
+            out.append(1e6 * best)
+    return float(np.median(times[0])), float(np.median(times[1]))
+
+
 def summarise(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
     """Per solver: median/p99 ms, mean iterations/evaluations, max/p99 relative cost gap."""
     table = {}
@@ -260,10 +286,13 @@ def summarise(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]
     return table
 
 
-def rows(table: dict[str, dict[str, float]], loop_ms: list[float]) -> list[dict[str, Any]]:
-    """JSON rows: ours vs each peer of its group, and vs the targets."""
+def rows(table: dict[str, dict[str, float]], loop_ms: list[float],
+         criterion: tuple[float, float]) -> list[dict[str, Any]]:
+    """JSON rows: ours vs each peer of its group, and vs the targets; the criterion's time
+    compiled vs numpy."""
     units = {"median_ms": "ms", "p99_ms": "ms", "iterations": "iter", "gap_max": "rel"}
-    out = []
+    out = [row("nngpc/criterion/value_and_grad_us", criterion[0], "us", "numpy reference",
+               criterion[1])]
     for group in ("free", "bounded"):
         ours = table[f"{group}/ours"]
         for metric, unit in units.items():
@@ -281,7 +310,8 @@ def rows(table: dict[str, dict[str, float]], loop_ms: list[float]) -> list[dict[
     return out
 
 
-def format_table(table: dict[str, dict[str, float]], loop_ms: list[float]) -> str:
+def format_table(table: dict[str, dict[str, float]], loop_ms: list[float],
+                 criterion: tuple[float, float]) -> str:
     width = max(len(k) for k in table)
     head = (f"{'solver':<{width}}  {'median ms':>9}  {'p99 ms':>8}  {'iter':>6}  {'evals':>6}"
             f"  {'gap max':>9}  {'gap p99':>9}")
@@ -292,11 +322,13 @@ def format_table(table: dict[str, dict[str, float]], loop_ms: list[float]) -> st
                      f"  {t['gap_p99']:>9.2e}")
     lines.append(f"closed-loop NNGPC.compute (whole sample): median {np.median(loop_ms):.3f} ms, "
                  f"p99 {np.percentile(loop_ms, 99):.3f} ms over {len(loop_ms)} samples")
+    lines.append(f"criterion + gradient: {criterion[0]:.2f} us compiled, {criterion[1]:.2f} us "
+                 "numpy (median)")
     return "\n".join(lines)
 
 
 def run(quick: bool = False, model_path: str | None = None, synthetic: bool = False
-        ) -> tuple[dict[str, dict[str, float]], list[float]]:
+        ) -> tuple[dict[str, dict[str, float]], list[float], tuple[float, float]]:
     """Solve the sampled problems with every solver (module docstring)."""
     if synthetic:
         model = pneumatic_like_model()
@@ -304,7 +336,8 @@ def run(quick: bool = False, model_path: str | None = None, synthetic: bool = Fa
         model = NNARXModel.load(model_path) if model_path else identified_model()
     problems = sample_problems(model, 120 if quick else 400)
     results = solve_all(model, problems)
-    return summarise(results), [p["solve_ms"] for p in problems]
+    return (summarise(results), [p["solve_ms"] for p in problems],
+            criterion_us(model, problems))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -314,9 +347,9 @@ def main(argv: list[str] | None = None) -> None:
     source.add_argument("--synthetic", action="store_true",
                         help="the synthetic pneumatic-like model instead of an identified one")
     args = parser.parse_args(argv)
-    table, loop_ms = run(args.quick, args.model, args.synthetic)
-    print(json.dumps(rows(table, loop_ms), indent=2) if args.json
-          else format_table(table, loop_ms))
+    table, loop_ms, criterion = run(args.quick, args.model, args.synthetic)
+    print(json.dumps(rows(table, loop_ms, criterion), indent=2) if args.json
+          else format_table(table, loop_ms, criterion))
 
 
 if __name__ == "__main__":

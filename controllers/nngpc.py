@@ -30,7 +30,9 @@ step ``k``'s pre-activations are one matrix-vector product with the vector
 ``[U, 1, past outputs, past inputs, h_1 .. h_{k-1}]`` (predicted outputs enter through their
 hidden units, ``W1y_i w2'``), and the entries of ``L`` and ``Wsum' g`` come out of one
 product with a block matrix. One criterion + gradient evaluation is two numpy calls per
-prediction step and about a dozen more (about 25 us for N2 = 10, 12 hidden units).
+prediction step and about a dozen more (about 25 us for N2 = 10, 12 hidden units): that is
+:meth:`GPCCriterion.reference_value_and_grad`; :meth:`GPCCriterion.value_and_grad` runs the
+same criterion compiled by numba (:mod:`plantlab.controllers.nngpc_kernel`).
 
 :class:`NNGPC` minimises J every sample with :func:`controllers.optim.minimize_bfgs`
 (BFGS + soft line search), warm-started from the previous solution shifted by one sample.
@@ -50,6 +52,7 @@ import numpy as np
 from scipy.linalg.blas import dtbsv
 
 from plantlab.controllers.base import Controller, ControllerError
+from plantlab.controllers.nngpc_kernel import value_and_grad as compiled_value_and_grad
 from plantlab.controllers.optim import LinearConstraints, OptimResult, minimize_bfgs
 from plantlab.identification.errors import IdentificationError
 from plantlab.identification.nnarx import Lags, NNARXModel
@@ -149,6 +152,15 @@ class GPCCriterion:
         self._kvec = np.zeros(nu)
         self._const = 0.0
         self._target = np.zeros(self.N2)
+        # the compiled criterion's arguments (controllers.nngpc_kernel); the past outputs
+        # and inputs are views of _v, which set_problem fills
+        self._compiled = (np.ascontiguousarray(model.w1), model.w2.copy(),
+                          np.ascontiguousarray(wsum),
+                          np.array([n, m, d, self.N1, self.N2, nu], dtype=np.int64),
+                          np.array([sc.u_mean, sc.u_std, self._gain, self.rho, 0.0]),
+                          self._v[nu + 1:nu + 1 + n], self._v[nu + 1 + n:self._base],
+                          self._target)
+        self._grad = np.empty(nu)
         self._mask = np.zeros(self.N2)
         self._mask[self.N1 - 1:] = 1.0
         self.u_prev = 0.0
@@ -178,6 +190,7 @@ class GPCCriterion:
         self._v[nu + 1 + lags.n:self._base] = (np.asarray(u_hist, float) - sc.u_mean) / sc.u_std
         self._target[:] = (np.asarray(r, float) - sc.y_mean) / sc.y_std
         self.u_prev = float(u_prev)
+        self._compiled[4][4] = self.u_prev
         self._kvec[0] = -2.0 * self.rho * self.u_prev
         self._const = self.rho * self.u_prev**2
 
@@ -201,7 +214,14 @@ class GPCCriterion:
         return self._dydu
 
     def value_and_grad(self, u: np.ndarray) -> tuple[float, np.ndarray]:
-        """``J(U)`` and ``dJ/dU``."""
+        """``J(U)`` and ``dJ/dU``, compiled (:mod:`plantlab.controllers.nngpc_kernel`)."""
+        value = compiled_value_and_grad(np.asarray(u, dtype=float), *self._compiled,
+                                        self._grad)
+        return value, self._grad.copy()
+
+    def reference_value_and_grad(self, u: np.ndarray) -> tuple[float, np.ndarray]:
+        """``J(U)`` and ``dJ/dU`` in numpy (the recursion of the module docstring): the
+        reference of the compiled :meth:`value_and_grad`."""
         err = self._target - self._forward(u)
         err *= self._mask
         dydu = self._jacobian()

@@ -81,6 +81,23 @@ def test_gradient_matches_finite_differences_and_torch(lags, horizons, output_sc
         np.testing.assert_allclose(2 * jac.T @ res, grad, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize(("lags", "horizons"), CASES)
+def test_compiled_criterion_equals_the_numpy_recursion(lags, horizons):
+    """The numba criterion (the definition run directly) against the preassembled numpy
+    recursion and its BLAS band solve: 1e-12 on values and gradients (measured 7e-15)."""
+    rng = np.random.default_rng(11 + sum(lags))
+    for seed in range(3):
+        crit = GPCCriterion(random_model(lags, seed), *horizons, rho=0.05)
+        for _ in range(4):
+            load_random_problem(crit, rng)
+            u = rng.normal(0, 2, crit.Nu)
+            value, grad = crit.value_and_grad(u)
+            ref_value, ref_grad = crit.reference_value_and_grad(u)
+            assert value == pytest.approx(ref_value, rel=1e-12)
+            np.testing.assert_allclose(grad, ref_grad, rtol=1e-12,
+                                       atol=1e-12 * np.abs(ref_grad).max())
+
+
 def rosenbrock(x: np.ndarray) -> tuple[float, np.ndarray]:
     value = 100 * (x[1] - x[0] ** 2) ** 2 + (1 - x[0]) ** 2
     grad = np.array([-400 * x[0] * (x[1] - x[0] ** 2) - 2 * (1 - x[0]),
