@@ -349,8 +349,10 @@ def minimize_bfgs(
                     h = gamma * identity
                 rho = 1.0 / ys
                 hy = h @ y
-                h += (rho * rho * float(y @ hy) + rho) * np.outer(s, s) \
-                    - rho * (np.outer(s, hy) + np.outer(hy, s))
+                # outer products by broadcasting: for n = 2 np.outer's cost is its call
+                column = s[:, None]
+                h += (rho * rho * float(y @ hy) + rho) * (column * s) \
+                    - rho * (column * hy + hy[:, None] * s)
                 fresh = False
             if scaled and np.abs(s).max() < step_tol:
                 status = "converged_step"
