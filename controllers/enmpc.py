@@ -269,12 +269,30 @@ class ENMPC(IntervalPolicy):
         reason = unsupported(self)
         if reason is None:
             try:
-                return horizon_kernel(self), "numba"
+                compiled = horizon_kernel(self)
+                reason = self._disagreement(compiled)
+                if reason is None:
+                    return compiled, "numba"
             except PlantError as exc:
                 reason = str(exc)
         if kernel == "numba":
             raise ControllerError(f"no compiled horizon cost: {reason}")
         return None, f"numpy ({reason})"
+
+    def _disagreement(self, compiled: Callable) -> str | None:
+        """Why ``compiled`` is not this criterion (``None``: it agrees with
+        :meth:`reference_horizon_cost` to 1e-6 at four candidates around ``theta0`` from a
+        small seeded state, where the prediction is well conditioned): a catch-all for
+        parts whose CasADi trace means something else than their numpy code."""
+        rng = np.random.default_rng(0)
+        x0 = 0.05 * rng.standard_normal(self.n)
+        thetas = np.clip(self.theta0 + rng.standard_normal((4, self.p)), *self.bounds)
+        ours, ref = compiled(x0, thetas, self.theta0), self.reference_horizon_cost(x0, thetas)
+        same = np.isclose(ours, ref, rtol=1e-6, atol=0.0) | (np.isinf(ours) & np.isinf(ref))
+        if np.all(same):
+            return None
+        return (f"the compiled criterion disagrees with numpy ({ours.tolist()} against "
+                f"{ref.tolist()})")
 
     def reset(self) -> None:
         """Forget the warm start (back to ``theta0``) and the schedule."""

@@ -34,6 +34,7 @@ import casadi
 import numba
 import numpy as np
 
+from plantlab.controllers.base import ControllerError
 from plantlab.controllers.clf import _A_ZERO, CLFProblem, QuadraticCLF
 from plantlab.controllers.guides import BernsteinGuide
 from plantlab.plants.compiled import HEADER, load_generated, njit_source, symbolic_model
@@ -175,6 +176,10 @@ def project(a: np.ndarray, b: float, xi: np.ndarray, kind: int, radius: float,
     m = a.shape[0]
     aa = _dot(a, a)
     flat = aa <= _A_ZERO
+    if b != b:  # NaN (a diverged prediction): NaN out, as numpy's projection gives
+        for j in range(m):
+            u[j] = math.nan
+        return
     if kind == NONE:
         step = max(_dot(xi, a) - b, 0.0) / aa if not flat else 0.0
         for j in range(m):
@@ -238,9 +243,14 @@ def step_functions(controller: Any) -> tuple[casadi.Function, casadi.Function]:
     except Exception as exc:  # numpy-only code raises anything on a CasADi symbol
         raise PlantError(f"the CLF condition or stage cost does not take CasADi symbols: "
                          f"{exc}") from exc
+    xi = guide_expression(guide, x, theta)
+    shapes = {"a": (casadi.SX(a).shape, (m, 1)), "b": (casadi.SX(b).shape, (1, 1)),
+              "stage cost": (stage.shape, (1, 1)), "guide": (xi.shape, (m, 1))}
+    wrong = [f"{name} {got}, not {want}" for name, (got, want) in shapes.items() if got != want]
+    if wrong:  # e.g. batch-first indexing x[:, i] that a CasADi column reads differently
+        raise PlantError(f"the traced criterion has the wrong shapes: {'; '.join(wrong)}")
     prepare = casadi.Function("prepare", [x, theta], [f, casadi.vec(g), casadi.densify(a),
-                                                      casadi.densify(casadi.SX(b)),
-                                                      guide_expression(guide, x, theta)])
+                                                      casadi.densify(casadi.SX(b)), xi])
     t_o = controller.T_o
     x_next = x + t_o * (fs + casadi.mtimes(casadi.reshape(gs, n, m), u))
     advance = casadi.Function("advance", [x, fs, gs, u], [casadi.densify(x_next),
@@ -281,17 +291,25 @@ def horizon_costs(x0, thetas, theta_last, z, steps, kind, radius, lo, hi):
     return out
 '''
 
-_VERSION = f"# helpers: {hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]}\n"
-"""Names this file's version in the generated source: numba's disk cache does not see a
-change in a callee's file, so a changed helper must change the generated module's name."""
+_VERSION = (f"# helpers: {hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]}, "
+            f"A_ZERO {_A_ZERO!r}\n")
+"""Names this file's version (and the threshold it takes from clf.py) in the generated
+source: numba's disk cache does not see a change in a callee's file, so a changed helper
+must change the generated module's name."""
 
 
 def unsupported(controller: Any) -> str | None:
     """Why ``controller``'s horizon cost has no compiled form, or ``None`` if its parts
     have one (whether its model, CLF tightening and stage cost take CasADi symbols shows
     when :func:`horizon_kernel` traces them)."""
-    if not isinstance(controller.problem, CLFProblem):
-        return f"{type(controller.problem).__name__} (not a CLFProblem)"
+    problem = controller.problem
+    if not isinstance(problem, CLFProblem):
+        return f"{type(problem).__name__} (not a CLFProblem)"
+    owners = [next(c for c in type(problem).__mro__ if name in vars(c))
+              for name in ("tightening", "symbolic_tightening")]
+    if owners[0] is not owners[1]:
+        return (f"{type(problem).__name__} overrides tightening without "
+                "symbolic_tightening")
     if type(controller.problem.clf) is not QuadraticCLF:
         return f"CLF {type(controller.problem.clf).__name__} (only QuadraticCLF is compiled)"
     if type(controller.guide) is not BernsteinGuide:
@@ -329,9 +347,18 @@ def horizon_kernel(controller: Any) -> Callable[[np.ndarray, np.ndarray, np.ndar
     fixed = (np.ascontiguousarray(controller.Z, dtype=float), controller.horizon, kind,
              float(radius), np.array(lo, float), np.array(hi, float))
 
+    n, p = controller.n, controller.p
+
     def cost(x0: np.ndarray, thetas: np.ndarray, theta_last: np.ndarray) -> np.ndarray:
-        return module.horizon_costs(np.ascontiguousarray(x0, dtype=float),
-                                    np.ascontiguousarray(np.atleast_2d(thetas), dtype=float),
-                                    np.ascontiguousarray(theta_last, dtype=float), *fixed)
-    cost(np.zeros(controller.n), np.zeros((1, controller.p)), np.zeros(controller.p))
-    return cost  # called once above: numba compiles or loads it now, not in a timed solve
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        thetas = np.ascontiguousarray(np.atleast_2d(thetas), dtype=float)
+        if x0.shape != (n,) or thetas.ndim != 2 or thetas.shape[1] != p:
+            raise ControllerError(f"need x0 of shape ({n},) and thetas (B, {p}), got "
+                                  f"{x0.shape} and {thetas.shape}")
+        return module.horizon_costs(x0, thetas, np.ascontiguousarray(theta_last, dtype=float),
+                                    *fixed)
+    try:  # numba compiles or loads it now, not in a timed solve
+        cost(np.zeros(n), np.zeros((1, p)), np.zeros(p))
+    except Exception as exc:  # a numba typing or lowering error: no compiled form
+        raise PlantError(f"the generated criterion does not compile: {exc}") from exc
+    return cost

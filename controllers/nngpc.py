@@ -161,6 +161,7 @@ class GPCCriterion:
                           self._v[nu + 1:nu + 1 + n], self._v[nu + 1 + n:self._base],
                           self._target)
         self._grad = np.empty(nu)
+        compiled_value_and_grad(np.zeros(nu), *self._compiled, self._grad)  # load it now
         self._mask = np.zeros(self.N2)
         self._mask[self.N1 - 1:] = 1.0
         self.u_prev = 0.0
@@ -215,8 +216,10 @@ class GPCCriterion:
 
     def value_and_grad(self, u: np.ndarray) -> tuple[float, np.ndarray]:
         """``J(U)`` and ``dJ/dU``, compiled (:mod:`plantlab.controllers.nngpc_kernel`)."""
-        value = compiled_value_and_grad(np.asarray(u, dtype=float), *self._compiled,
-                                        self._grad)
+        u = np.asarray(u, dtype=float)
+        if u.shape != (self.Nu,):
+            raise ControllerError(f"U must have shape ({self.Nu},), got {u.shape}")
+        value = compiled_value_and_grad(u, *self._compiled, self._grad)
         return value, self._grad.copy()
 
     def reference_value_and_grad(self, u: np.ndarray) -> tuple[float, np.ndarray]:

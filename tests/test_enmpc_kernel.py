@@ -103,18 +103,19 @@ def test_omni_horizon_cost_agrees_as_far_as_the_prediction_is_conditioned():
     assert gap < 1e-6 and itself > 1e-11
 
 
-@pytest.mark.parametrize("kind", [NONE, INTERVAL, BALL, BOX])
+@pytest.mark.parametrize("kind", [NONE, "interval (ball)", "interval (box)", BALL, BOX])
 def test_the_projection_equals_project_rows(kind):
     rng = np.random.default_rng(6)
-    m = 1 if kind == INTERVAL else 3
+    m = 1 if isinstance(kind, str) else 3
     a = rng.normal(size=(3000, m)) * 10
     a[::50] = 0.0                                        # flat rows
     b, xi = rng.normal(size=3000) * 300, rng.normal(size=(3000, m)) * 30
     radius, lo, hi = 20.0, np.full(m, -12.0), np.full(m, 12.0)
-    u_bound = radius if kind in (BALL, INTERVAL) else None
-    u_box = (lo, hi) if kind == BOX else None
-    if kind == INTERVAL:
+    u_bound = radius if kind in (BALL, "interval (ball)") else None
+    u_box = (lo, hi) if kind in (BOX, "interval (box)") else None
+    if kind == "interval (ball)":
         lo, hi = np.full(m, -radius), np.full(m, radius)
+    kind = INTERVAL if isinstance(kind, str) else kind
     ref, empty = project_rows(a, b, xi, u_bound, u_box)
     assert kind == NONE or empty.sum() > 100                    # empty sets are exercised
     out, w = np.empty(m), np.empty(m)
@@ -135,6 +136,20 @@ def test_kernel_choice_and_fallback():
     numpy_only = ENMPC(*parts, reference.stage_cost, T=0.6, kernel="numpy")
     assert numpy_only.kernel_reason == "numpy (asked for)"
     assert numpy_only.describe()["kernel"] == "numpy (asked for)"
+    # batch-first indexing that a CasADi column reads differently: refused by shape
+    batch_only = ENMPC(*parts, lambda x, u: x[:, 0] ** 2 + u[:, 0] ** 2, T=0.6)
+    assert batch_only.kernel_reason.startswith("numpy (the traced criterion has the wrong")
+
+    class Tightened(CLFProblem):  # a numpy tightening without its symbolic form
+        def tightening(self, x):
+            return 0.1 * np.sum(x * x, axis=-1)
+
+    tightened = Tightened(reference.problem.model, reference.problem.clf)
+    other = ENMPC(tightened, reference.guide, reference.stage_cost, T=0.6)
+    assert other.kernel_reason.startswith("numpy (Tightened overrides tightening")
+    compiled = pendulum.enmpc(0.6)
+    with pytest.raises(ControllerError, match="need x0 of shape"):
+        compiled.horizon_cost(np.zeros(1), np.zeros((2, compiled.p)))
 
 
 def test_a_numpy_only_model_is_refused_with_a_clear_error():
