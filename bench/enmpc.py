@@ -155,11 +155,10 @@ def helicopter_family(count: int) -> Family:
     parameters, the H-infinity tightening inside ``K_V``, eq. 55's index through ``T^-1``)
     from the hover at the origin under the known accelerations; its CMA-ES under the
     study's reproducible budget (800 evaluations)."""
-    controller = helicopter.hinf_enmpc(plants.make("helicopter-nominal")).inner
-    driver = helicopter.hinf_enmpc(plants.make("helicopter-nominal"),
-                                   GeneticOptimiser()).inner
-    chains = helicopter.chains(plants.make("helicopter-nominal"))
-    instants = closed_loop_instants(driver, chains.z(np.zeros(8)), count)
+    plant = plants.make("helicopter-nominal")
+    controller = helicopter.hinf_enmpc(plant).inner
+    driver = helicopter.hinf_enmpc(plant, GeneticOptimiser()).inner
+    instants = closed_loop_instants(driver, helicopter.chains(plant).z(np.zeros(8)), count)
     return Family("helicopter_hinf", controller, instants, ("target", HELICOPTER_TARGET_MS),
                   ipopt=False)
 

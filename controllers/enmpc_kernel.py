@@ -61,12 +61,19 @@ def _clip(v: float, lo: float, hi: float) -> float:
     return min(max(v, lo), hi)
 
 
+@numba.njit(**_JIT)
+def _box_like(kind: int, radius: float) -> bool:
+    """Whether ``U`` is a box (an interval from a box has ``radius = 0``; from a ball,
+    its radius): the box's formulas apply, else the ball's."""
+    return kind == BOX or (kind == INTERVAL and radius <= 0.0)
+
+
 @numba.njit(**_CALLED)
 def _steepest(a: np.ndarray, xi: np.ndarray, kind: int, radius: float, lo: np.ndarray,
               hi: np.ndarray, u: np.ndarray) -> None:
     """``argmin_{u in U} a.u`` (``xi`` projected onto ``U`` where ``a = 0``)."""
     m = a.shape[0]
-    if kind == BOX or (kind == INTERVAL and radius <= 0.0):
+    if _box_like(kind, radius):
         for j in range(m):
             u[j] = lo[j] if a[j] > 0 else (hi[j] if a[j] < 0 else _clip(xi[j], lo[j], hi[j]))
         return
@@ -84,7 +91,7 @@ def _steepest(a: np.ndarray, xi: np.ndarray, kind: int, radius: float, lo: np.nd
 def _empty(a: np.ndarray, b: float, kind: int, radius: float, lo: np.ndarray,
            hi: np.ndarray) -> bool:
     """Whether ``{a.u <= b} ∩ U`` is empty (``U`` a ball, interval or box)."""
-    if kind == BOX or (kind == INTERVAL and radius <= 0.0):
+    if _box_like(kind, radius):
         least = 0.0
         for j in range(a.shape[0]):
             least += min(a[j] * lo[j], a[j] * hi[j])

@@ -20,7 +20,16 @@ from typing import Any
 import numpy as np
 
 from plantlab.controllers.base import Controller, ControllerError, as_vector
-from plantlab.plants.arrays import arcsin, clip, components, is_symbolic, matrix, namespace, stack
+from plantlab.plants.arrays import (
+    arcsin,
+    clip,
+    components,
+    entry,
+    is_symbolic,
+    matrix,
+    namespace,
+    stack,
+)
 from plantlab.plants.nominal import ControlAffineModel, linear_model
 
 
@@ -175,12 +184,11 @@ class HelicopterChains:
         if not symbolic:
             s, v = np.asarray(s, float), np.asarray(v, float)
         d = self.decoupling(s)
-        if check and not symbolic and np.any(np.abs(d[..., 0, 0] * d[..., 1, 1]) < 1e-9):
+        d00, d01, d11 = entry(d, 0, 0), entry(d, 0, 1), entry(d, 1, 1)
+        if check and not symbolic and np.any(np.abs(d00 * d11) < 1e-9):
             raise ControllerError("helicopter FL is singular (cos(phi) cos(theta) = 0)")
         a = components(self.drift(s), 2)
         rhs = [components(v, 2)[i] - a[i] for i in range(2)]
-        d00, d01, d11 = (d[0, 0], d[0, 1], d[1, 1]) if symbolic else (
-            d[..., 0, 0], d[..., 0, 1], d[..., 1, 1])
         with np.errstate(divide="ignore", invalid="ignore"):
             roll = rhs[1] / d11
             pitch = (rhs[0] - d01 * roll) / d00
@@ -190,11 +198,9 @@ class HelicopterChains:
         """How an attitude-acceleration disturbance enters ``z'``, shape ``(..., 8, 2)``:
         the snap rows are ``D(T^-1(z))``, the others zero."""
         d = self.decoupling(self.state(z))
-        symbolic = is_symbolic(z)
-        row = (lambda i, j: d[i, j]) if symbolic else (lambda i, j: d[..., i, j])
         zero = [0.0, 0.0]
-        return matrix([zero, zero, zero, [row(0, 0), row(0, 1)], zero, zero, zero,
-                       [row(1, 0), row(1, 1)]], z)
+        return matrix([zero, zero, zero, [entry(d, 0, 0), entry(d, 0, 1)], zero, zero, zero,
+                       [entry(d, 1, 0), entry(d, 1, 1)]], z)
 
     def model(self) -> ControlAffineModel:
         """``z' = A z + B v`` (two integrator chains in the coordinates :meth:`z`)."""

@@ -26,9 +26,8 @@ from typing import Any
 import numpy as np
 
 from plantlab import plants
-from plantlab.controllers.adp.discrete import ADPResult, plant_step, q_learning
+from plantlab.controllers.adp.discrete import ADPResult, gain_controller, plant_step, q_learning
 from plantlab.controllers.adp.nonlinear import (
-    PolicyController,
     hdp_actor_critic,
     hdp_model_free,
     odd_polynomial_basis,
@@ -41,11 +40,13 @@ from plantlab.experiments.framework import Context, Experiment, Result
 from plantlab.experiments.tables import markdown_table, record
 from plantlab.plants.cartpole import CartPole, pendulum_model
 from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.metrics import columns
 from plantlab.plants.nominal import output_positions
 from plantlab.plants.rollout import rollout
 from plantlab.plants.trajectory import Trajectory
 from plantlab.studies.adp import CARTPOLE_HDP, MUJOCO_CASES, POLE_STATES, pole_lqr, pole_step
 from plantlab.studies.pendulum_enmpc import STAGE_Q, STAGE_R, physics_plant
+from plantlab.studies.pendulum_enmpc import cost as pendulum_cost
 
 HDP_LABELS = {"lqr": "LQR (mjd_transitionFD)", "model_based_hdp": "model-based HDP",
               "model_free_hdp": "model-free HDP"}
@@ -128,9 +129,10 @@ def pole_controllers(plant: CartPole, iterations: int, seed: int
                              seed=seed)
     lqr = pole_lqr(plant, STAGE_Q, STAGE_R)
     outputs = plant.output_signal.names
+    k_full = np.zeros((plant.nu, plant.ny))  # the pole gains, zero on the cart's outputs
+    k_full[:, output_positions(POLE_STATES, outputs)] = lqr.k
     controllers = {
-        "lqr": PolicyController(lambda x: -x @ lqr.k.T, output_positions(POLE_STATES, outputs),
-                                {"algorithm": "LQR", "K": lqr.k.tolist()}),
+        "lqr": gain_controller(k_full),
         "model_based_hdp": policy_controller(based, outputs),
         "model_free_hdp": policy_controller(free, outputs, POLE_STATES),
     }
@@ -150,16 +152,16 @@ def pole_controllers(plant: CartPole, iterations: int, seed: int
 
 def pole_run(plant: CartPole, controller: Controller, start: tuple[float, float]
              ) -> tuple[Trajectory, float | None]:
-    """One physics run from pole state ``start`` (cart at rest); its cost
-    ``dt sum x'Qx + u'Ru`` on the pole, ``None`` if it fell or did not settle."""
+    """One physics run from pole state ``start`` (cart at rest); its cost (the pendulum
+    study's ``J``, ``dt sum x'Qx + u'Ru`` on the pole), ``None`` if it fell or did not
+    settle."""
     case = CARTPOLE_HDP
-    traj = rollout(plant, controller, None, case["duration"], [0.0, start[0], 0.0, start[1]])
-    x = traj.state[:, list(output_positions(POLE_STATES, plant.state_signal.names))]
-    u = traj.u_applied
-    balanced = np.abs(x[:, 0]).max() < case["fall_angle"] and abs(x[-1, 0]) < 1e-2
-    cost = plant.dt * float(np.einsum("ki,ij,kj->", x, STAGE_Q, x)
-                            + np.einsum("ki,ij,kj->", u, STAGE_R, u))
-    return traj, cost if balanced else None
+    x0 = np.zeros(plant.nx)
+    x0[output_positions(POLE_STATES, plant.state_signal.names)] = start
+    traj = rollout(plant, controller, None, case["duration"], x0)
+    angle = columns(traj, POLE_STATES[:1])[:, 0]
+    balanced = np.abs(angle).max() < case["fall_angle"] and abs(angle[-1]) < 1e-2
+    return traj, pendulum_cost(traj) if balanced else None
 
 
 def tilts(step: float) -> list[float]:

@@ -4,9 +4,10 @@ and CasADi symbols alike.
 A model reads its state's components with :func:`components` and builds its results with
 :func:`stack` and :func:`matrix`; elementary functions come from :func:`namespace`
 (``numpy`` for arrays, ``casadi`` for symbols), and :func:`clip` and :func:`arcsin`, whose
-names differ between the two. For a numpy state of shape ``(..., n)``
-the results have shapes ``(..., n)`` and ``(..., n, m)``; for a CasADi column ``(n, 1)``
-they are a column and an ``n x m`` matrix, which an NLP solver differentiates exactly.
+names differ between the two; :func:`entry` reads a matrix's entry in either. For a numpy
+state of shape ``(..., n)`` the results have shapes ``(..., n)`` and ``(..., n, m)``; for a
+CasADi column ``(n, 1)`` they are a column and an ``n x m`` matrix, which an NLP solver
+differentiates exactly.
 """
 
 from __future__ import annotations
@@ -48,6 +49,12 @@ def arcsin(v: Any) -> Any:
 
         return casadi.asin(v)
     return np.arcsin(v)
+
+
+def entry(m: Any, i: int, j: int) -> Any:
+    """Entry ``(i, j)`` of a matrix built by :func:`matrix`: ``m[..., i, j]`` of a numpy
+    batch, ``m[i, j]`` of a CasADi matrix."""
+    return m[i, j] if is_symbolic(m) else m[..., i, j]
 
 
 def components(x: Any, n: int) -> list[Any]:

@@ -25,7 +25,7 @@ from plantlab.plants.cartpole import CartPole
 from plantlab.plants.errors import PlantError
 from plantlab.plants.integrators import rk4
 from plantlab.plants.linear import LinearPlant
-from plantlab.plants.nominal import ControlAffineModel
+from plantlab.plants.nominal import ControlAffineModel, output_positions
 
 POWER_PLANT_A = np.array([[-0.0665, 8.0, 0.0, 0.0], [0.0, -3.663, 3.663, 0.0],
                           [-6.86, 0.0, -13.736, -13.736], [0.6, 0.0, 0.0, 0.0]])
@@ -104,13 +104,14 @@ def pole_step(plant: CartPole) -> Callable[[np.ndarray, np.ndarray], np.ndarray]
     """
     if plant.params.cart_damping != 0.0:
         raise PlantError("the pole is a subsystem of the cart-pole only without cart damping")
+    pole = output_positions(POLE_STATES, plant.state_signal.names)
 
     def step(x: np.ndarray, u: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
-        rest = np.zeros(len(x))
-        full = np.column_stack([rest, x[:, 0], rest, x[:, 1]])
+        full = np.zeros((len(x), plant.nx))
+        full[:, pole] = x
         return open_loop_batch(plant, full, np.asarray(u, float)[:, None, :], nthread=1
-                               )[:, 0][:, [1, 3]]
+                               )[:, 0][:, pole]
     return step
 
 
@@ -118,7 +119,7 @@ def pole_lqr(plant: CartPole, q: np.ndarray, r: np.ndarray) -> LQR:
     """The LQR of the pole block of ``plant.linearize`` (``mujoco.mjd_transitionFD`` at the
     upright) for the sampled cost ``dt (x'Qx + u'Ru)`` on ``[theta, theta']``: the
     reference of the model-free HDP case (same stage cost, same sample)."""
-    pole = [plant.state_signal.names.index(name) for name in POLE_STATES]
+    pole = output_positions(POLE_STATES, plant.state_signal.names)
     a, b = plant.linearize(np.zeros(plant.nx), np.zeros(plant.nu))
     return LQR(a[np.ix_(pole, pole)], b[pole], q * plant.dt, r * plant.dt)
 
