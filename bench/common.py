@@ -54,21 +54,37 @@ def best(fn: Callable[[], Any], repeats: int) -> float:
     return min(times)
 
 
-def step_rows(name: str, plant: Any, samples: int, repeats: int) -> dict[str, Any]:
-    """The ``NAME/steps_per_s`` row: ``Plant.step`` at zero input against a bare
-    ``mj_step(nstep=substeps)`` loop on the same model (physics steps per second)."""
+def step_rows(name: str, plant: Any, samples: int, repeats: int) -> list[dict[str, Any]]:
+    """``NAME/steps_per_s``, ``Plant.step`` at zero input, and ``NAME/floor_steps_per_s``,
+    the least any Python step function does (write ``ctrl``, ``mj_step(nstep=substeps)``,
+    copy ``qpos`` and ``qvel`` out), each against a bare ``mj_step(nstep=substeps)`` loop on
+    the same model (physics steps per second), all three from the plant's reset state (for
+    the pneumatic plant the bare loops hold the reset's piston force: the same physics as
+    its sealed chambers, no end-stop contact)."""
     zero = np.zeros(plant.nu)
+    model, data = plant.model, plant.data
 
     def wrapped() -> None:
         plant.reset()
         for _ in range(samples):
             plant.step(zero)
 
-    def bare() -> None:
-        mujoco.mj_resetData(plant.model, plant.data)
+    def floor() -> None:
+        plant.reset()
+        ctrl, qpos, qvel = data.ctrl, data.qpos, data.qvel
         for _ in range(samples):
-            mujoco.mj_step(plant.model, plant.data, nstep=plant.substeps)
+            ctrl[:] = 0.0
+            mujoco.mj_step(model, data, nstep=plant.substeps)
+            np.concatenate([qpos, qvel])
+
+    def bare() -> None:
+        plant.reset()
+        for _ in range(samples):
+            mujoco.mj_step(model, data, nstep=plant.substeps)
 
     steps = samples * plant.substeps
-    return row(f"{name}/steps_per_s", steps / best(wrapped, repeats), "steps/s",
-               "bare mj_step loop", steps / best(bare, repeats))
+    bare_rate = steps / best(bare, repeats)
+    return [row(f"{name}/steps_per_s", steps / best(wrapped, repeats), "steps/s",
+                "bare mj_step loop", bare_rate),
+            row(f"{name}/floor_steps_per_s", steps / best(floor, repeats), "steps/s",
+                "bare mj_step loop", bare_rate)]

@@ -7,9 +7,10 @@ rho=0.05, u in [-5, 5]) on the model itself following steps of increasing amplit
 minimises the same problems from the same warm start:
 
 - ``ours``: BFGS + soft line search (:mod:`controllers.optim`) as the controller runs it
-  (previous sample's inverse Hessian, the compiled criterion), ``ours, B0=I`` (the
-  document's start) and ``ours, numpy criterion`` (the same as ``ours`` on
-  :meth:`GPCCriterion.reference_value_and_grad`);
+  (previous sample's inverse Hessian; solver and criterion compiled together,
+  :meth:`GPCCriterion.minimize`), ``ours, B0=I`` (the document's start), ``ours, Python
+  BFGS`` (:func:`controllers.optim.minimize_bfgs` on the compiled criterion) and ``ours,
+  numpy criterion`` (the Python solver on :meth:`GPCCriterion.reference_value_and_grad`);
 - ``scipy BFGS (analytic)``: ``scipy.optimize.minimize(method="BFGS")`` with our gradient;
 - ``scipy BFGS (FD grad)``: the same with finite-difference gradients;
 - ``LM (npccon2)``: Levenberg-Marquardt on the residual vector (NNCTRL ``npccon2`` style,
@@ -53,6 +54,8 @@ from plantlab.studies import pneumatic_servo as study
 
 LEVELS = (0.02, 0.05, -0.05, 0.1, -0.1, 0.2, -0.2, 0.24)
 TARGETS = {"median_ms": 0.5, "p99_ms": 2.0, "gap_max": 1e-6}
+#: issue #15's targets for the compiled solve and criterion
+COMPILED_TARGETS = {"median_ms": 0.05, "p99_ms": 0.2, "criterion_us": 3.0}
 GAP_FLOOR = 1e-8
 U_LIMIT = 5.0
 
@@ -190,11 +193,15 @@ def solve_all(model: NNARXModel, problems: list[dict[str, Any]]) -> dict[str, di
     ipopt = _casadi_solver(model, crit)
 
     def ours(x0: np.ndarray, hessian: np.ndarray | None, limits: LinearConstraints | None,
-             criterion: Callable[[np.ndarray], tuple[float, np.ndarray]] = crit.value_and_grad
+             criterion: Callable[[np.ndarray], tuple[float, np.ndarray]] | None = None
              ) -> Callable[[], tuple[np.ndarray, int, int]]:
+        """The compiled solver, or minimize_bfgs (Python) on ``criterion``."""
         def run() -> tuple[np.ndarray, int, int]:
-            r = minimize_bfgs(criterion, x0, constraints=limits, inverse_hessian=hessian,
-                              **opts)
+            if criterion is None:
+                r = crit.minimize(x0, limits, hessian, **opts)
+            else:
+                r = minimize_bfgs(criterion, x0, constraints=limits, inverse_hessian=hessian,
+                                  **opts)
             return r.x, r.iterations, r.evaluations
         return run
 
@@ -223,6 +230,8 @@ def solve_all(model: NNARXModel, problems: list[dict[str, Any]]) -> dict[str, di
         runs = {
             ("free", "ours"): ours(warm, item["hessian"], None),
             ("free", "ours, B0=I"): ours(warm, None, None),
+            ("free", "ours, Python BFGS"): ours(warm, item["hessian"], None,
+                                               crit.value_and_grad),
             ("free", "ours, numpy criterion"): ours(warm, item["hessian"], None,
                                                    crit.reference_value_and_grad),
             ("free", "scipy BFGS (analytic)"): scipy_min(
@@ -292,13 +301,18 @@ def rows(table: dict[str, dict[str, float]], loop_ms: list[float],
     compiled vs numpy."""
     units = {"median_ms": "ms", "p99_ms": "ms", "iterations": "iter", "gap_max": "rel"}
     out = [row("nngpc/criterion/value_and_grad_us", criterion[0], "us", "numpy reference",
-               criterion[1])]
+               criterion[1]),
+           row("nngpc/criterion/value_and_grad_us", criterion[0], "us", "issue #15 target",
+               COMPILED_TARGETS["criterion_us"])]
     for group in ("free", "bounded"):
         ours = table[f"{group}/ours"]
         for metric, unit in units.items():
             if metric in TARGETS:
                 out.append(row(f"nngpc/{group}/{metric}", ours[metric], unit, "target",
                                 TARGETS[metric]))
+            if metric in COMPILED_TARGETS:
+                out.append(row(f"nngpc/{group}/{metric}", ours[metric], unit,
+                                "issue #15 target", COMPILED_TARGETS[metric]))
             for name, peer in table.items():
                 if name.startswith(group + "/") and name != f"{group}/ours":
                     out.append(row(f"nngpc/{group}/{metric}", ours[metric], unit,

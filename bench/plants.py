@@ -5,14 +5,16 @@ our number with a peer measured in the same run (or with the issue's target):
 
 - ``steps_per_s``: physics substeps per second through ``Plant.step`` (zero input) vs a
   bare ``mujoco.mj_step(nstep=...)`` loop on the same model (the wrapper's overhead;
-  the pneumatic plant's peer has no chamber dynamics).
+  the pneumatic plant's peer has no chamber dynamics). ``floor_steps_per_s``: the least
+  a Python step function can do (write ``ctrl``, step, copy the state out) vs the same
+  bare loop, the ceiling of any per-sample wrapper.
 - ``realtime_factor``: simulated / wall time of a closed-loop ``rollout`` with the
   plant's baseline controller vs the target (50x; 10x for the omni robot).
 - ``render_fps_320x240``: off-screen frames/s vs the target (200 frames/s);
   ``render_fps_640x480`` vs the 320x240 rate.
 - ``batch_speedup_2v1``: wall time of the same batch on 1 vs 2 threads
   (``open_loop_batch``, i.e. ``mujoco.rollout``) or 1 vs 2 worker processes
-  (``closed_loop_batch``, for the pneumatic plant's Python chamber dynamics), vs the
+  (``closed_loop_batch``, for the pneumatic plant's chamber dynamics), vs the
   1.7x target.
 
 The ratio column is value / peer value: >= 1 means a target is met.
@@ -64,7 +66,7 @@ def bench_plant(name: str, quick: bool) -> list[dict[str, Any]]:
     rows = []
 
     samples = max(1, int(round((0.5 if quick else 2.0) / plant.dt)))
-    rows.append(step_rows(name, plant, samples, repeats))
+    rows += step_rows(name, plant, samples, repeats)
 
     plant, controller, task = baseline_setup(name)
     duration = 2.0 if quick else 10.0

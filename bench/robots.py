@@ -4,7 +4,8 @@ Run ``python -m plantlab.bench.robots [--quick] [--json]`` or ``plantlab bench -
 robots``. Per robot of :data:`plantlab.plants.robots.ROBOTS`:
 
 - ``steps_per_s``: ``Plant.step`` (zero torque) vs a bare ``mujoco.mj_step`` loop on the
-  same model.
+  same model; ``floor_steps_per_s``: the least a Python step function does (see
+  :func:`plantlab.bench.common.step_rows`) vs the same loop.
 - ``pinocchio_terms_us``: one evaluation of ``M, C, G`` by Pinocchio (CRBA, the Coriolis
   matrix, the generalised gravity) vs MuJoCo's own ``M`` and ``C q' + G``
   (``mj_fwdPosition`` + ``mj_fwdVelocity`` + ``mj_fullM``), per call, at random states.
@@ -49,7 +50,7 @@ def bench_robot(name: str, quick: bool) -> list[dict[str, Any]]:
     repeats = 2 if quick else 5
     plant = plants.make(name)
     samples = 500 if quick else 3000
-    rows = [step_rows(name, plant, samples, repeats)]
+    rows = step_rows(name, plant, samples, repeats)
 
     body, m, d = plant.rigid_body, plant.model, plant.data
     rng = np.random.default_rng(0)

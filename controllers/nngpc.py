@@ -35,7 +35,9 @@ prediction step and about a dozen more (about 25 us for N2 = 10, 12 hidden units
 same criterion compiled by numba (:mod:`plantlab.controllers.nngpc_kernel`).
 
 :class:`NNGPC` minimises J every sample with :func:`controllers.optim.minimize_bfgs`
-(BFGS + soft line search), warm-started from the previous solution shifted by one sample.
+(BFGS + soft line search) compiled together with the criterion
+(:meth:`GPCCriterion.minimize`), warm-started from the previous solution shifted by one
+sample.
 Input magnitude limits ``[u_min, u_max]`` and optional rate limits ``|du| <= du_max`` are
 handled inside the optimisation (active set, ``constraints="inside"``, the default), or as in
 the study: unconstrained optimisation, then the applied input clipped
@@ -52,8 +54,9 @@ import numpy as np
 from scipy.linalg.blas import dtbsv
 
 from plantlab.controllers.base import Controller, ControllerError
+from plantlab.controllers.nngpc_kernel import solve as compiled_solve
 from plantlab.controllers.nngpc_kernel import value_and_grad as compiled_value_and_grad
-from plantlab.controllers.optim import LinearConstraints, OptimResult, minimize_bfgs
+from plantlab.controllers.optim import LinearConstraints, OptimResult
 from plantlab.identification.errors import IdentificationError
 from plantlab.identification.nnarx import Lags, NNARXModel
 
@@ -161,7 +164,8 @@ class GPCCriterion:
                           self._v[nu + 1:nu + 1 + n], self._v[nu + 1 + n:self._base],
                           self._target)
         self._grad = np.empty(nu)
-        compiled_value_and_grad(np.zeros(nu), *self._compiled, self._grad)  # load it now
+        compiled_value_and_grad(np.zeros(nu), *self._compiled, self._grad)  # load both now
+        compiled_solve(self._compiled, np.zeros(nu), max_iterations=1)
         self._mask = np.zeros(self.N2)
         self._mask[self.N1 - 1:] = 1.0
         self.u_prev = 0.0
@@ -221,6 +225,13 @@ class GPCCriterion:
             raise ControllerError(f"U must have shape ({self.Nu},), got {u.shape}")
         value = compiled_value_and_grad(u, *self._compiled, self._grad)
         return value, self._grad.copy()
+
+    def minimize(self, x0: np.ndarray, constraints: LinearConstraints | None = None,
+                 inverse_hessian: np.ndarray | None = None, **options: float) -> OptimResult:
+        """:func:`controllers.optim.minimize_bfgs` of the loaded criterion from ``x0``,
+        compiled with the criterion (:func:`plantlab.controllers.nngpc_kernel.solve`; the
+        same iterates, counts and statuses)."""
+        return compiled_solve(self._compiled, x0, constraints, inverse_hessian, **options)
 
     def reference_value_and_grad(self, u: np.ndarray) -> tuple[float, np.ndarray]:
         """``J(U)`` and ``dJ/dU`` in numpy (the recursion of the module docstring): the
@@ -475,11 +486,8 @@ class NNGPC(Controller):
         crit = self.criterion
         warm, hessian = self._start
         if mode == "inside":
-            return minimize_bfgs(crit.value_and_grad, self.feasible(warm),
-                                 constraints=self.limits(), inverse_hessian=hessian,
-                                 **self.options)
-        return minimize_bfgs(crit.value_and_grad, warm, inverse_hessian=hessian,
-                             **self.options)
+            return crit.minimize(self.feasible(warm), self.limits(), hessian, **self.options)
+        return crit.minimize(warm, None, hessian, **self.options)
 
     def _compute(self, t: float, y: np.ndarray, r: np.ndarray) -> np.ndarray:
         self._load(t, y, r)

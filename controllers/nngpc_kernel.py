@@ -1,4 +1,5 @@
-"""The NNGPC criterion and its gradient as one compiled (numba) function.
+"""The NNGPC criterion and its gradient as one compiled (numba) function, and the BFGS
+solver of :mod:`plantlab.controllers.optim` compiled with it (:func:`solve`).
 
 :meth:`plantlab.controllers.nngpc.GPCCriterion.reference_value_and_grad` evaluates the
 criterion with preassembled matrices and BLAS (about two numpy calls per prediction step);
@@ -15,6 +16,8 @@ import math
 
 import numba
 import numpy as np
+
+from plantlab.controllers.optim import BFGS_DEFAULTS, LinearConstraints, OptimResult
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -92,3 +95,237 @@ def value_and_grad(u: np.ndarray, w1: np.ndarray, w2: np.ndarray, slots: np.ndar
             grad[l - 1] -= 2.0 * rho * du
         previous = u[l]
     return value
+
+
+# --------------------------------------------------------------------------- the solver
+# controllers.optim.minimize_bfgs compiled for this criterion, step for step (the same
+# floating-point operations in the same order, BLAS for the products): the Python
+# function is its reference (tests compare iterates, counts and statuses) and the
+# general solver for any callable. Numba cannot cache a solver that takes the
+# criterion as an argument, so this one calls value_and_grad directly.
+
+#: statuses, in the order of :data:`STATUSES`
+CONVERGED_STEP, CONVERGED_GRAD, LINE_SEARCH_FAILED, MAX_ITERATIONS, MAX_EVALUATIONS = range(5)
+STATUSES = ("converged_step", "converged_grad", "line_search_failed", "max_iterations",
+            "max_evaluations")
+_WOLFE, _BLOCKED, _CAPPED, _FAILED = range(4)
+#: controllers.optim.SAFEGUARD
+_SAFEGUARD = 0.1
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _criterion(x: np.ndarray, args: tuple, grad: np.ndarray) -> float:
+    w1, w2, slots, sizes, scalars, y_past, u_past, target = args
+    return value_and_grad(x, w1, w2, slots, sizes, scalars, y_past, u_past, target, grad)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _line_search(args: tuple, x: np.ndarray, direction: np.ndarray, value: float,
+                 grad: np.ndarray, max_step: float, c1: float, beta: float,
+                 max_evaluations: int) -> tuple[float, float, np.ndarray, int, int]:
+    """controllers.optim.soft_line_search: ``(step, value, grad, evaluations, status)``."""
+    slope0 = np.dot(direction, grad)
+    if not slope0 < 0.0 or max_step <= 0.0:
+        return 0.0, value, grad, 0, _FAILED
+    if max_evaluations < 1:
+        return 0.0, value, grad, 0, _CAPPED
+    a, value_a, slope_a, grad_a = 0.0, value, slope0, grad
+    b, value_b = 0.0, 0.0
+    step = min(1.0, max_step)
+    expanding = True
+    evaluations = 0
+    while True:
+        grad_l = np.empty_like(grad)
+        value_l = _criterion(x + step * direction, args, grad_l)
+        evaluations += 1
+        slope_l = np.dot(direction, grad_l)
+        decrease = value_l <= value + c1 * step * slope0
+        if decrease and slope_l >= beta * slope0:
+            return step, value_l, grad_l, evaluations, _WOLFE
+        if decrease:
+            a, value_a, slope_a, grad_a = step, value_l, slope_l, grad_l
+            if expanding and step >= max_step:
+                return step, value_l, grad_l, evaluations, _BLOCKED
+        else:
+            expanding = False
+            b, value_b = step, value_l
+        if evaluations >= max_evaluations:
+            break
+        if expanding:
+            step = min(2.0 * step, max_step)
+            continue
+        width = b - a
+        if width <= 1e-12 * b:
+            break
+        curvature = (value_b - value_a - slope_a * width) / width**2
+        trial = a - slope_a / (2.0 * curvature) if curvature > 0 else a + 0.5 * width
+        if min(trial - a, b - trial) >= _SAFEGUARD * width:
+            step = trial
+        else:
+            step = a + 0.5 * width
+    if a > 0.0:
+        return a, value_a, grad_a, evaluations, _CAPPED
+    return 0.0, value, grad, evaluations, _FAILED
+
+
+@numba.njit(cache=True)
+def _add(a: np.ndarray, rows: np.ndarray, count: int, i: int) -> int:
+    """Working-set ``add``: the new count (unchanged for a dependent row)."""
+    row = a[i]
+    if count:
+        active = a[rows[:count]]
+        rcond = np.finfo(np.float64).eps * max(active.shape[0], active.shape[1])
+        coef = np.linalg.lstsq(active.T, row, rcond)[0]
+        if np.linalg.norm(row - np.dot(active.T, coef)) <= 1e-10 * np.linalg.norm(row):
+            return count
+    rows[count] = i
+    return count + 1
+
+
+@numba.njit(cache=True)
+def _multipliers(a: np.ndarray, rows: np.ndarray, count: int, grad: np.ndarray) -> np.ndarray:
+    active = a[rows[:count]]
+    return np.linalg.solve(np.dot(active, active.T), -np.dot(active, grad))
+
+
+@numba.njit(cache=True)
+def _direction(a: np.ndarray, rows: np.ndarray, count: int, h: np.ndarray,
+               grad: np.ndarray) -> np.ndarray:
+    hg = np.dot(h, grad)
+    if not count:
+        return -hg
+    active = a[rows[:count]]
+    ha = np.dot(h, active.T)
+    return -(hg - np.dot(ha, np.linalg.solve(np.dot(active, ha), np.dot(active, hg))))
+
+
+@numba.njit(cache=True)
+def _max_step(a: np.ndarray, b: np.ndarray, rows: np.ndarray, count: int, x: np.ndarray,
+              direction: np.ndarray) -> tuple[float, int]:
+    if a.shape[0] == 0:
+        return np.inf, -1
+    rate = np.dot(a, direction)
+    rate[rows[:count]] = 0.0
+    blocking = np.flatnonzero(rate > 1e-12 * np.abs(direction).max())
+    if blocking.size == 0:
+        return np.inf, -1
+    slack = np.maximum(b[blocking] - np.dot(a[blocking], x), 0.0)
+    steps = slack / rate[blocking]
+    j = np.argmin(steps)
+    return steps[j], blocking[j]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def minimize(args: tuple, x0: np.ndarray, a: np.ndarray, b: np.ndarray, h0: np.ndarray,
+             warm_hessian: bool, step_tol: float, grad_tol: float, max_iterations: int,
+             max_evaluations: int, c1: float, beta: float, line_search_evaluations: int,
+             scale_initial: bool) -> tuple[np.ndarray, float, np.ndarray, int, int, int,
+                                           np.ndarray, np.ndarray]:
+    """controllers.optim.minimize_bfgs on the criterion ``args`` (value_and_grad's
+    arguments after ``u``, before ``grad``), constraints ``a x <= b`` (``a`` with no rows:
+    none), initial ``B = h0`` where ``warm_hessian`` (else ``I``).
+
+    Returns ``(x, value, grad, iterations, evaluations, status, active rows, B)``.
+    """
+    x = x0.copy()
+    n = x.size
+    grad = np.empty(n)
+    value = _criterion(x, args, grad)
+    evaluations, iterations = 1, 0
+    rows = np.empty(max(a.shape[0], 1), dtype=np.int64)
+    count = 0
+    if a.shape[0]:
+        tol = 1e-12 * (1.0 + (np.abs(x).max() if n else 0.0))
+        for i in np.flatnonzero(b - np.dot(a, x) <= tol):
+            count = _add(a, rows, count, i)
+    identity = np.eye(n)
+    if warm_hessian:
+        h, fresh = h0.copy(), False
+    else:
+        h, fresh = identity.copy(), True
+    gamma = 1.0
+    status = MAX_ITERATIONS
+    while iterations < max_iterations:
+        lam = _multipliers(a, rows, count, grad) if count else np.empty(0)
+        while count and lam.min() < -grad_tol:
+            k = np.argmin(lam)
+            rows[k:count - 1] = rows[k + 1:count].copy()
+            count -= 1
+            h, fresh = gamma * identity, True
+            lam = _multipliers(a, rows, count, grad) if count else np.empty(0)
+        projected = grad + np.dot(a[rows[:count]].T, lam) if count else grad
+        if np.abs(projected).max() <= grad_tol:
+            status = CONVERGED_GRAD
+            break
+        if evaluations >= max_evaluations:
+            status = MAX_EVALUATIONS
+            break
+        scaled = not fresh
+        direction = _direction(a, rows, count, h, grad)
+        max_step, blocking = _max_step(a, b, rows, count, x, direction)
+        if max_step <= 0.0:
+            iterations += 1
+            count = _add(a, rows, count, blocking)
+            h, fresh = gamma * identity, True
+            continue
+        step, value_new, grad_new, used, outcome = _line_search(
+            args, x, direction, value, grad, max_step, c1, beta,
+            min(line_search_evaluations, max_evaluations - evaluations))
+        evaluations += used
+        if step == 0.0:
+            if outcome == _CAPPED or evaluations >= max_evaluations:
+                status = MAX_EVALUATIONS
+                break
+            if fresh:
+                status = LINE_SEARCH_FAILED
+                break
+            h, fresh = gamma * identity, True
+            continue
+        iterations += 1
+        s = step * direction
+        y = grad_new - grad
+        x = x + s
+        value, grad = value_new, grad_new
+        if blocking >= 0 and step >= max_step:
+            count = _add(a, rows, count, blocking)
+            h, fresh = gamma * identity, True
+        else:
+            ys = np.dot(y, s)
+            if ys > 0.0:
+                gamma = ys / np.dot(y, y)
+                if fresh and scale_initial:
+                    h = gamma * identity
+                rho = 1.0 / ys
+                hy = np.dot(h, y)
+                column = s.reshape((n, 1))
+                h += (rho * rho * np.dot(y, hy) + rho) * (column * s) \
+                    - rho * (column * hy + hy.reshape((n, 1)) * s)
+                fresh = False
+            if scaled and np.abs(s).max() < step_tol:
+                status = CONVERGED_STEP
+                break
+    return x, value, grad, iterations, evaluations, status, rows[:count].copy(), h
+
+
+def solve(args: tuple, x0: np.ndarray, constraints: LinearConstraints | None = None,
+          inverse_hessian: np.ndarray | None = None, **options: float) -> OptimResult:
+    """:func:`controllers.optim.minimize_bfgs` on the criterion ``args`` (see
+    :func:`minimize`), compiled; same arguments (``options``: its keyword settings)."""
+    settings = {**BFGS_DEFAULTS, **options}
+    x0 = np.array(x0, dtype=float)
+    n = x0.size
+    if constraints is None:
+        a, b = np.zeros((0, n)), np.zeros(0)
+    else:
+        if constraints.violation(x0) > 1e-9:
+            raise ValueError("minimize_bfgs: x0 violates the constraints")
+        a, b = np.ascontiguousarray(constraints.a, float), np.asarray(constraints.b, float)
+    warm = inverse_hessian is not None
+    h0 = np.array(inverse_hessian, dtype=float) if warm else np.zeros((n, n))
+    x, value, grad, iterations, evaluations, status, active, h = minimize(
+        args, x0, a, b, h0, warm, float(settings["step_tol"]), float(settings["grad_tol"]),
+        int(settings["max_iterations"]), int(settings["max_evaluations"]),
+        float(settings["c1"]), float(settings["beta"]),
+        int(settings["line_search_evaluations"]), bool(settings["scale_initial"]))
+    return OptimResult(x, float(value), grad, int(iterations), int(evaluations),
+                       STATUSES[status], active.tolist(), h)

@@ -36,6 +36,7 @@ entries on the active variables (a projected quasi-Newton method).
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 from collections.abc import Callable
 
@@ -359,3 +360,9 @@ def minimize_bfgs(
                 break
     return OptimResult(x, float(value), grad, iterations, evaluations, status,
                        list(working.rows), h)
+
+
+#: :func:`minimize_bfgs`'s keyword arguments and their defaults (for its compiled twin,
+#: :func:`controllers.nngpc_kernel.solve`)
+BFGS_DEFAULTS = {name: p.default for name, p in inspect.signature(minimize_bfgs).parameters.items()
+                 if p.kind is inspect.Parameter.KEYWORD_ONLY}

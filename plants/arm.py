@@ -115,12 +115,12 @@ class RehabArm(JointStatePlant):
         return self._rigid_body
 
     def _advance(self) -> None:
-        if not self._w.any():  # no interaction force: one call for all substeps
-            self.data.qfrc_applied[:] = 0.0
+        if not self._hold_disturbance():  # no interaction force: one call for all substeps
             mujoco.mj_step(self.model, self.data, nstep=self.substeps)
             return
-        for _ in range(self.substeps):
-            self.data.qfrc_applied[:] = self._disturbance_qfrc(self._w)
+        for i in range(self.substeps):  # J(q)' f follows q through the sample
+            if i:
+                self.data.qfrc_applied[:] = self._disturbance_qfrc(self._w)
             mujoco.mj_step(self.model, self.data)
 
     def _disturbance_qfrc(self, w: np.ndarray) -> np.ndarray:

@@ -14,6 +14,8 @@ parameters and a default scenario (:attr:`SampledPlant.baseline`,
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar
@@ -116,6 +118,7 @@ class SampledPlant:
         self.seed = seed
         self._rng = np.random.default_rng(seed)
         self._w = np.zeros(self.nw)
+        self._nu, self._nw = self.nu, self.nw  # the step's sizes, without the properties
         self._no_disturbance = np.zeros(self.nw)
         self._no_disturbance.flags.writeable = False
         self.stats: dict[str, float] = {}
@@ -235,12 +238,11 @@ class SampledPlant:
         PlantError
             If ``u`` or ``w`` has the wrong shape or is not finite; the plant is untouched.
         """
-        u = self._check_vector(u, self.nu, "input")
-        w = self._no_disturbance if w is None else self._check_vector(w, self.nw,
-                                                                       "disturbance")
+        u = self._check_vector(u, self._nu, "input")
+        self._w = (self._no_disturbance if w is None
+                   else self._check_vector(w, self._nw, "disturbance"))
         applied, saturated = self.saturate(u)
         self._apply_input(applied)
-        self._w = w
         t = self.time
         self._advance()
         problem = self._divergence()
@@ -280,7 +282,8 @@ class SampledPlant:
 
     def _check_vector(self, v: Sequence[float], n: int, what: str) -> np.ndarray:
         if isinstance(v, np.ndarray) and v.shape == (n,) and v.dtype == np.float64:
-            check_finite(v, f"{self.name}: {what}")
+            if not math.isfinite(sum(v.tolist())):  # NaN or inf (or an overflowing sum)
+                check_finite(v, f"{self.name}: {what}")
             return v.copy()
         try:
             arr = np.array(v, dtype=float).reshape(-1)
@@ -556,18 +559,22 @@ class Plant(SampledPlant):
 
     def _restart(self) -> None:
         mujoco.mj_resetData(self.model, self.data)
+        self._qfrc_held = False
 
     def _divergence(self) -> str:
         """MuJoCo's own instability report, then a non-finite state: on a NaN, inf or huge
         position, velocity or acceleration MuJoCo resets the data (state and time) and
         counts a warning, which a finite state would hide. The counts are cleared once
         reported."""
-        counts = self.data.warning.number
+        counts = self.data.warning.number.tolist()  # Python ints: 10x faster than numpy's
         found = [what for kind, what in _INSTABILITY if counts[kind]]
         if found:
             self._clear_instability()
             return f"MuJoCo: {'; '.join(found)}; it reset the simulation"
-        return super()._divergence()
+        # MuJoCo checks qpos, qvel (before) and qacc (after its forward pass) for NaN, inf
+        # and values over 1e10 before it integrates, so a state that only MuJoCo
+        # integrates is finite when no warning came
+        return super()._divergence() if self.python_dynamics else ""
 
     def _clear_instability(self) -> None:
         """Forget MuJoCo's instability warnings (after reporting them, or after steps
@@ -633,9 +640,23 @@ class Plant(SampledPlant):
         self.data.xfrc_applied[i] = self._check_vector(wrench, 6, f"wrench on {body}")
 
     def _advance(self) -> None:
-        """Advance the physics one sample (``substeps`` steps) with the held input."""
-        self.data.qfrc_applied[:] = self._disturbance_qfrc(self._w)
+        """Advance the physics one sample (``substeps`` steps) with the held input.
+
+        ``qfrc_applied`` is the disturbance's generalised force, written in samples where
+        the disturbance is nonzero and in the first sample after (zero otherwise, as a
+        reset leaves it).
+        """
+        self._hold_disturbance()
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)
+
+    def _hold_disturbance(self) -> bool:
+        """Write the disturbance's generalised force to ``qfrc_applied`` where it is
+        nonzero or was in the last sample; return whether it is nonzero."""
+        disturbed = self._w is not self._no_disturbance and any(self._w.tolist())
+        if disturbed or self._qfrc_held:
+            self.data.qfrc_applied[:] = self._disturbance_qfrc(self._w)
+            self._qfrc_held = disturbed
+        return disturbed
 
     def _disturbance_qfrc(self, w: np.ndarray) -> np.ndarray:
         """Map the disturbance vector to generalised forces (default: onto joints)."""
@@ -715,13 +736,16 @@ class JointStatePlant(Plant):
     #: ``state = [qpos, qvel][state_order]``; ``None`` keeps MuJoCo's order
     state_order: ClassVar[tuple[int, ...] | None] = None
 
+    @functools.cached_property
+    def _state_index(self) -> slice | np.ndarray:
+        return slice(None) if self.state_order is None else np.array(self.state_order)
+
     def state(self) -> np.ndarray:
-        x = np.concatenate([self.data.qpos, self.data.qvel])
-        return x if self.state_order is None else x[list(self.state_order)]
+        return np.concatenate([self.data.qpos, self.data.qvel])[self._state_index]
 
     def _write_state(self, x: np.ndarray) -> None:
         full = np.empty(self.nx)
-        full[slice(None) if self.state_order is None else list(self.state_order)] = x
+        full[self._state_index] = x
         self.data.qpos[:] = full[: self.model.nq]
         self.data.qvel[:] = full[self.model.nq :]
 

@@ -60,6 +60,7 @@ roller contacts chatter (the base hops by up to 0.15 m at ``|u| ~ 20 N m``; 5 mm
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 
 import mujoco
@@ -359,12 +360,16 @@ class OmniRobot(Plant):
         ``ctrlrange`` narrower than the ball clips further (and flags the clipped wheels).
         """
         u = np.asarray(u, dtype=float)
-        norm = np.linalg.norm(u, axis=-1, keepdims=True)
-        outside = norm > self.u_norm_max
-        scale = np.where(outside, self.u_norm_max / np.where(outside, norm, 1.0), 1.0)
-        applied = u * scale
+        if u.ndim == 1:  # one control step: the norm in Python floats (5x faster)
+            norm = math.sqrt(sum(v * v for v in u.tolist()))
+            outside = norm > self.u_norm_max
+            applied = u * (self.u_norm_max / norm) if outside else u
+        else:
+            norm = np.linalg.norm(u, axis=-1, keepdims=True)
+            outside = norm > self.u_norm_max
+            applied = u * np.where(outside, self.u_norm_max / np.where(outside, norm, 1.0), 1.0)
         clipped = np.minimum(np.maximum(applied, self._limits[0]), self._limits[1])
-        return clipped, np.broadcast_to(outside, u.shape) | (clipped != applied)
+        return clipped, (clipped != applied) | outside
 
     # ------------------------------------------------------------------ accessors
     def position(self) -> np.ndarray:

@@ -2,9 +2,9 @@
 
 The mechanics (piston + rod + load on a vertical slide joint, gravity, viscous friction
 ``beta x'`` as joint damping, end stops as joint limits) are MuJoCo's, from
-``mjcf/pneumatic.xml``. The two chamber pressures are plant states integrated here, in
-Python, at every physics substep (``dt / substeps``, 1 ms by default), together with the
-physics:
+``mjcf/pneumatic.xml``. The two chamber pressures are plant states integrated here at
+every physics substep (``dt / substeps``, 1 ms by default), together with the physics (one
+compiled loop per sample, :func:`_chamber_substeps`):
 
 * valve mass flows from the valve command and the current pressures
   (:func:`valve_mass_flow`),
@@ -57,10 +57,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import mujoco
+import numba
 import numpy as np
 
+from plantlab.plants import native
 from plantlab.plants.base import Plant, Signal
 from plantlab.plants.errors import PlantError
 from plantlab.plants.references import steps
@@ -84,11 +87,13 @@ _INV_K = 1.0 / K_AIR
 _EXP_K = (K_AIR - 1.0) / K_AIR
 
 
+@numba.njit(cache=True)
 def _unchoked_shape(r: float) -> float:
     """``r^(1/k) sqrt(1 - r^((k-1)/k))``, the unchoked flow per ``C2 Cf A p_u / sqrt(T)``."""
     return r**_INV_K * math.sqrt(max(1.0 - r**_EXP_K, 0.0))
 
 
+@numba.njit(cache=True)
 def valve_mass_flow(
     p_up: float,
     p_down: float,
@@ -142,6 +147,7 @@ def valve_mass_flow(
     return sign * scale * C2 * _unchoked_shape(r)
 
 
+@numba.njit(cache=True)
 def _valve_pressure_step(
     mass_flow: float, gain_in: float, gain_out: float, volume: float, source: float, p: float
 ) -> float:
@@ -157,6 +163,43 @@ def _valve_pressure_step(
         dp = gain_out * mass_flow / volume
         return dp if dp > source - p else source - p
     return 0.0
+
+
+def _chamber_substeps(step: Any, model: Any, data: Any, qpos: np.ndarray, qvel: np.ndarray,
+                      qfrc: np.ndarray, constants: tuple[float, ...], p1: float, p2: float,
+                      substeps: int) -> tuple[float, float]:
+    """``substeps`` times: piston force to ``qfrc[0]``, chamber update, ``step(model, data)``.
+
+    Written once for both callers: :class:`PneumaticServo` runs it compiled
+    (``_compiled_chamber_substeps``) with the C ``mj_step`` on addresses
+    (:mod:`plantlab.plants.native`), or as Python with ``mujoco.mj_step``. ``constants`` are
+    ``(valve area, source 1, source 2, Cf, T, linear ratio, A1, A2, R T a_in h,
+    R T a_out h, a A1 h, a A2 h, S/2, V01, V02, p_a A_r - w)``. Returns ``(p1, p2)``; the
+    force of the final pressures is left in ``qfrc[0]``.
+    """
+    (area, src1, src2, cf, temp, rlin, a1, a2, rth_in, rth_out, ah1, ah2, half, v01, v02,
+     f_rod) = constants
+    for _ in range(substeps):
+        x = qpos[0]
+        v = qvel[0]
+        qfrc[0] = p1 * a1 - p2 * a2 - f_rod
+        vol1 = max(v01 + a1 * (half + x), VOLUME_FLOOR)
+        vol2 = max(v02 + a2 * (half - x), VOLUME_FLOOR)
+        dp1 = -p1 * ah1 * v / vol1
+        dp2 = p2 * ah2 * v / vol2
+        if area > 0.0:
+            dp1 += _valve_pressure_step(valve_mass_flow(src1, p1, area, cf, temp, rlin),
+                                        rth_in, rth_out, vol1, src1, p1)
+            dp2 += _valve_pressure_step(valve_mass_flow(src2, p2, area, cf, temp, rlin),
+                                        rth_in, rth_out, vol2, src2, p2)
+        p1 = max(p1 + dp1, PRESSURE_FLOOR)
+        p2 = max(p2 + dp2, PRESSURE_FLOOR)
+        step(model, data)
+    qfrc[0] = p1 * a1 - p2 * a2 - f_rod
+    return p1, p2
+
+
+_compiled_chamber_substeps = numba.njit(cache=True)(_chamber_substeps)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -314,7 +357,7 @@ class PneumaticServo(Plant):
         return np.array([-self.valve_limit]), np.array([self.valve_limit])
 
     def actuator_names(self) -> tuple[str, ...]:
-        """None: the valve command drives the Python chamber model, not an MJCF actuator."""
+        """None: the valve command drives the chamber model, not an MJCF actuator."""
         return ()
 
     def _apply_input(self, u: np.ndarray) -> None:
@@ -451,52 +494,31 @@ class PneumaticServo(Plant):
         return np.array([vel, acc, dp1, dp2])
 
     def _advance(self) -> None:
-        """``substeps`` substeps: chamber update (explicit, 1st order) + ``mj_step`` each."""
+        """``substeps`` substeps: chamber update (explicit, 1st order) + ``mj_step`` each,
+        compiled (:func:`_chamber_substeps` with MuJoCo's C ``mj_step``) where the library
+        loads, else the same function in Python."""
         p = self.params
         model, data = self.model, self.data
-        qpos, qvel, qfrc = data.qpos, data.qvel, data.qfrc_applied
-        step = mujoco.mj_step
-        flow, valve_dp = valve_mass_flow, _valve_pressure_step
         h = float(model.opt.timestep)
         u = self._u
-        area = abs(u) * p.valve_area_per_volt
-        open_ = area > 0.0
         if u >= 0.0:
             src1, src2 = p.supply_pressure, p.ambient_pressure
         else:
             src1, src2 = p.ambient_pressure, p.supply_pressure
-        cf, temp, rlin = p.discharge_coefficient, p.temperature, p.linear_ratio
-        a1, a2 = self.area_1, self.area_2
         rth = p.gas_constant * p.temperature * h
-        rth_in, rth_out = rth * p.heat_ratio_in, rth * p.heat_ratio_out
-        ah1, ah2 = p.heat_ratio_piston * a1 * h, p.heat_ratio_piston * a2 * h
-        half = 0.5 * p.stroke
-        v01, v02 = p.dead_volume_1, p.dead_volume_2
-        f_rod = p.ambient_pressure * self.area_rod - float(self._w[0])
-        p1, p2 = self._p1, self._p2
-        for _ in range(self.substeps):
-            x = qpos[0]
-            v = qvel[0]
-            qfrc[0] = p1 * a1 - p2 * a2 - f_rod
-            vol1 = v01 + a1 * (half + x)
-            vol2 = v02 + a2 * (half - x)
-            if vol1 < VOLUME_FLOOR:
-                vol1 = VOLUME_FLOOR
-            if vol2 < VOLUME_FLOOR:
-                vol2 = VOLUME_FLOOR
-            dp1 = -p1 * ah1 * v / vol1
-            dp2 = p2 * ah2 * v / vol2
-            if open_:
-                dp1 += valve_dp(flow(src1, p1, area, cf, temp, rlin), rth_in, rth_out, vol1,
-                                src1, p1)
-                dp2 += valve_dp(flow(src2, p2, area, cf, temp, rlin), rth_in, rth_out, vol2,
-                                src2, p2)
-            p1 += dp1
-            p2 += dp2
-            if p1 < PRESSURE_FLOOR:
-                p1 = PRESSURE_FLOOR
-            if p2 < PRESSURE_FLOOR:
-                p2 = PRESSURE_FLOOR
-            step(model, data)
+        a1, a2 = self.area_1, self.area_2
+        constants = (
+            abs(u) * p.valve_area_per_volt, src1, src2, p.discharge_coefficient,
+            p.temperature, p.linear_ratio, a1, a2, rth * p.heat_ratio_in,
+            rth * p.heat_ratio_out, p.heat_ratio_piston * a1 * h, p.heat_ratio_piston * a2 * h,
+            0.5 * p.stroke, p.dead_volume_1, p.dead_volume_2,
+            p.ambient_pressure * self.area_rod - float(self._w[0]),
+        )
+        args = (data.qpos, data.qvel, data.qfrc_applied, constants, self._p1, self._p2,
+                self.substeps)
+        if native.MJ_STEP is None:
+            p1, p2 = _chamber_substeps(mujoco.mj_step, model, data, *args)
+        else:
+            p1, p2 = _compiled_chamber_substeps(native.MJ_STEP, model._address,
+                                                data._address, *args)
         self._p1, self._p2 = float(p1), float(p2)
-        qfrc[0] = p1 * a1 - p2 * a2 - f_rod

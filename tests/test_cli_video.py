@@ -146,8 +146,8 @@ def test_bench_command(capsys):
     assert main(["bench", "--quick", "--json", "--suite", "plants", "--plant", "cartpole"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert {r["name"].split("/")[1].split("[")[0] for r in rows} == {
-        "steps_per_s", "realtime_factor", "render_fps_320x240", "render_fps_640x480",
-        "batch_speedup_2v1"}
+        "steps_per_s", "floor_steps_per_s", "realtime_factor", "render_fps_320x240",
+        "render_fps_640x480", "batch_speedup_2v1"}
     assert all(set(r) == {"name", "value", "unit", "peer", "peer_value"} for r in rows)
     assert main(["bench", "--plant", "teapot"]) == 2
 

@@ -98,6 +98,44 @@ def test_compiled_criterion_equals_the_numpy_recursion(lags, horizons):
                                        atol=1e-12 * np.abs(ref_grad).max())
 
 
+def test_compiled_solver_equals_minimize_bfgs():
+    """GPCCriterion.minimize (BFGS, line search and active set compiled with the criterion)
+    against controllers.optim.minimize_bfgs on the compiled criterion: the same iterations,
+    evaluations, statuses and working sets, x and B to 1e-12 (measured: equal), free, in a
+    box and under rate limits, from B = I and from a warm B, loose and tight settings."""
+    rng = np.random.default_rng(5)
+    statuses, worked = set(), 0
+    for trial in range(36):
+        lags, horizons = CASES[trial % len(CASES)]
+        ctl = NNGPC(random_model(lags, trial), 0.1, *horizons, rho=0.05,
+                    u_min=-rng.uniform(0.3, 3), u_max=rng.uniform(0.3, 3),
+                    du_max=rng.uniform(0.2, 1) if trial % 3 == 0 else None)
+        crit = ctl.criterion
+        load_random_problem(crit, rng)
+        y_hist, u_hist, r, _ = crit.problem
+        crit.set_problem(y_hist, u_hist, r, rng.uniform(ctl.u_min, ctl.u_max))  # feasible
+        x0 = ctl.feasible(rng.normal(0, 2, crit.Nu))
+        spd = rng.normal(size=(crit.Nu, crit.Nu))
+        options = ({"step_tol": 1e-9, "max_iterations": 60, "max_evaluations": 200}
+                   if trial % 2 else {"max_iterations": 3, "max_evaluations": 6})
+        for limits in (None, ctl.limits()):
+            for hessian in (None, spd @ spd.T + np.eye(crit.Nu)):
+                ours = crit.minimize(x0, limits, hessian, **options)
+                ref = minimize_bfgs(crit.value_and_grad, x0, constraints=limits,
+                                    inverse_hessian=hessian, **options)
+                assert (ours.iterations, ours.evaluations, ours.status, ours.active) == \
+                    (ref.iterations, ref.evaluations, ref.status, ref.active)
+                np.testing.assert_allclose(ours.x, ref.x, rtol=1e-12, atol=1e-12)
+                np.testing.assert_allclose(ours.inverse_hessian, ref.inverse_hessian,
+                                           rtol=1e-12, atol=1e-12)
+                assert ours.value == pytest.approx(ref.value, rel=1e-12, abs=1e-300)
+                statuses.add(ref.status)
+                worked += bool(ref.active)
+    assert {"converged_step", "max_evaluations"} <= statuses or \
+        {"converged_grad", "max_iterations"} <= statuses
+    assert worked >= 10  # constraints did bind
+
+
 def rosenbrock(x: np.ndarray) -> tuple[float, np.ndarray]:
     value = 100 * (x[1] - x[0] ** 2) ** 2 + (1 - x[0]) ** 2
     grad = np.array([-400 * x[0] * (x[1] - x[0] ** 2) - 2 * (1 - x[0]),

@@ -64,6 +64,28 @@ def test_finite_is_exact():
         assert not finite(np.array([1.0, bad]))
 
 
+def test_overflowing_input_sum_is_not_mistaken_for_nan():
+    """The step's finiteness test sums the input first; a sum overflowing to inf falls back
+    to the exact test, so huge finite inputs are saturated, not refused."""
+    plant = plants.make("omni")
+    y, applied, saturated = plant.step(np.array([1.7e308, 1.7e308, -1.0]))
+    assert np.isfinite(applied).all() and saturated.all()
+
+
+def test_disturbance_force_is_released_after_a_pulse():
+    """qfrc_applied carries the disturbance in the samples it is nonzero and is zeroed
+    in the first sample after, as if written every sample."""
+    plant = plants.make("cartpole")
+    plant.step(np.zeros(plant.nu), np.ones(plant.nw))
+    assert np.count_nonzero(plant.data.qfrc_applied)
+    plant.step(np.zeros(plant.nu))
+    assert not np.count_nonzero(plant.data.qfrc_applied)
+    reference = plants.make("cartpole")
+    reference.step(np.zeros(plant.nu), np.ones(plant.nw))
+    reference.step(np.zeros(plant.nu), np.zeros(plant.nw))
+    np.testing.assert_array_equal(plant.state(), reference.state())
+
+
 def test_mujoco_instability_is_an_error_not_a_silent_reset():
     """MuJoCo resets the data on a huge acceleration; the plant reports it instead of
     carrying on from the reset state with a finite state and a restarted clock."""

@@ -113,6 +113,27 @@ def test_steps_deterministically():
     np.testing.assert_array_equal(a, b)
 
 
+def test_compiled_substeps_equal_the_python_loop(monkeypatch):
+    """The chamber loop compiled with MuJoCo's C mj_step gives bit-identical samples to the
+    same function run as Python with the bindings' mj_step (valves open both ways, load
+    pulses)."""
+    from plantlab.plants import native
+
+    assert native.MJ_STEP is not None, native.MJ_STEP_SOURCE
+    rng = np.random.default_rng(3)
+    inputs = rng.uniform(-6, 6, 60)
+    pulses = [[rng.normal(0, 30)] if k % 5 == 0 else None for k in range(60)]
+
+    def states() -> np.ndarray:
+        plant = make("pneumatic")
+        return np.array([np.r_[plant.step([u], w)[0], plant.state(), plant.data.qfrc_applied]
+                         for u, w in zip(inputs, pulses, strict=True)])
+
+    compiled = states()
+    monkeypatch.setattr(native, "MJ_STEP", None)
+    np.testing.assert_array_equal(compiled, states())
+
+
 @pytest.mark.parametrize(
     ("u", "w"), [([np.nan], None), ([np.inf], None), ([1.0], [np.nan]), ([1.0], [-np.inf])]
 )
