@@ -21,7 +21,8 @@ minimises the same problems from the same warm start:
 The criterion itself: median time of one ``value_and_grad`` (compiled) against
 ``reference_value_and_grad`` (numpy) over the recorded problems.
 
-Per solver: median and p99 solve time (ms), mean iterations and criterion evaluations, the
+Per solver: median and p99 over the problems of the best of three solve times (ms), mean
+iterations and criterion evaluations, the
 largest and p99 relative cost gap to the best peer (not ours) on each problem,
 ``(J - J_best) / max(J_best, 1e-8)`` (negative: better than every peer; the criterion is
 not convex, so on a rare problem solvers can end in different local minima). ``--json``
@@ -42,12 +43,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import numba
 import numpy as np
 import scipy.optimize
 
 from plantlab.bench.common import parser as bench_parser
 from plantlab.bench.common import row
 from plantlab.controllers.nngpc import NNGPC, GPCCriterion
+from plantlab.controllers.nngpc_kernel import value_and_grad
 from plantlab.controllers.optim import LinearConstraints, minimize_bfgs
 from plantlab.identification.nnarx import NNARXModel, Scaling
 from plantlab.studies import pneumatic_servo as study
@@ -57,6 +60,10 @@ TARGETS = {"median_ms": 0.5, "p99_ms": 2.0, "gap_max": 1e-6}
 #: issue #15's targets for the compiled solve and criterion
 COMPILED_TARGETS = {"median_ms": 0.05, "p99_ms": 0.2, "criterion_us": 3.0}
 GAP_FLOOR = 1e-8
+#: runs per solver and problem, the best timed: a 20 us solve right after another solver's
+#: 4 ms one measures that solver's cache misses (the first solver run on each problem took
+#: 0.10 ms median once, 0.03 ms as the best of 3)
+SOLVE_REPEATS = 3
 U_LIMIT = 5.0
 
 
@@ -122,9 +129,13 @@ def sample_problems(model: NNARXModel, samples: int) -> list[dict[str, Any]]:
 
 
 def _timed(fn: Callable[[], tuple[np.ndarray, int, int]]) -> tuple[float, np.ndarray, int, int]:
-    start = time.perf_counter()
-    x, iterations, evaluations = fn()
-    return 1e3 * (time.perf_counter() - start), x, iterations, evaluations
+    """Best of ``SOLVE_REPEATS`` runs (ms) and the run's outcome."""
+    times = []
+    for _ in range(SOLVE_REPEATS):
+        start = time.perf_counter()
+        x, iterations, evaluations = fn()
+        times.append(1e3 * (time.perf_counter() - start))
+    return min(times), x, iterations, evaluations
 
 
 def levenberg_marquardt(crit: GPCCriterion, x0: np.ndarray, max_iterations: int = 100,
@@ -262,22 +273,39 @@ def solve_all(model: NNARXModel, problems: list[dict[str, Any]]) -> dict[str, di
     return results
 
 
-def criterion_us(model: NNARXModel, problems: list[dict[str, Any]]) -> tuple[float, float]:
-    """Median microseconds of one criterion + gradient, compiled and numpy, at each
-    recorded problem's warm start (best of 20 calls per problem)."""
+@numba.njit(cache=True)
+def _repeated_criterion(u: np.ndarray, args: tuple, grad: np.ndarray, n: int) -> float:
+    """``n`` criterion + gradient evaluations called from compiled code (as the compiled
+    solver calls it)."""
+    total = 0.0
+    for _ in range(n):
+        total += value_and_grad(u, *args, grad)
+    return total
+
+
+def criterion_us(model: NNARXModel, problems: list[dict[str, Any]]
+                 ) -> tuple[float, float, float]:
+    """Median microseconds of one criterion + gradient at each recorded problem's warm
+    start: compiled and called from Python (best of 20 calls), compiled and called from
+    compiled code (best of 5 x 200), numpy (best of 20)."""
     crit = NNGPC(model, model.metadata.get("dt", 0.1)).criterion
-    times: tuple[list[float], list[float]] = ([], [])
+    grad = np.empty(crit.Nu)
+    times: tuple[list[float], list[float], list[float]] = ([], [], [])
     for item in problems:
         crit.set_problem(*item["problem"])
-        for fn, out in zip((crit.value_and_grad, crit.reference_value_and_grad), times,
-                           strict=True):
+        warm = item["warm"]
+        calls = (lambda u=warm: crit.value_and_grad(u),
+                 lambda u=warm: _repeated_criterion(u, crit.compiled_arguments, grad, 200),
+                 lambda u=warm: crit.reference_value_and_grad(u))
+        for fn, per_call, repeats, out in zip(calls, (1, 200, 1), (20, 5, 20), times,
+                                              strict=True):
             best = np.inf
-            for _ in range(20):
+            for _ in range(repeats):
                 start = time.perf_counter()
-                fn(item["warm"])
+                fn()
                 best = min(best, time.perf_counter() - start)
-            out.append(1e6 * best)
-    return float(np.median(times[0])), float(np.median(times[1]))
+            out.append(1e6 * best / per_call)
+    return tuple(float(np.median(t)) for t in times)
 
 
 def summarise(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
@@ -296,14 +324,14 @@ def summarise(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]
 
 
 def rows(table: dict[str, dict[str, float]], loop_ms: list[float],
-         criterion: tuple[float, float]) -> list[dict[str, Any]]:
+         criterion: tuple[float, float, float]) -> list[dict[str, Any]]:
     """JSON rows: ours vs each peer of its group, and vs the targets; the criterion's time
     compiled vs numpy."""
     units = {"median_ms": "ms", "p99_ms": "ms", "iterations": "iter", "gap_max": "rel"}
     out = [row("nngpc/criterion/value_and_grad_us", criterion[0], "us", "numpy reference",
-               criterion[1]),
-           row("nngpc/criterion/value_and_grad_us", criterion[0], "us", "issue #15 target",
-               COMPILED_TARGETS["criterion_us"])]
+               criterion[2]),
+           row("nngpc/criterion/value_and_grad_us[from compiled code]", criterion[1], "us",
+               "issue #15 target", COMPILED_TARGETS["criterion_us"])]
     for group in ("free", "bounded"):
         ours = table[f"{group}/ours"]
         for metric, unit in units.items():
@@ -325,7 +353,7 @@ def rows(table: dict[str, dict[str, float]], loop_ms: list[float],
 
 
 def format_table(table: dict[str, dict[str, float]], loop_ms: list[float],
-                 criterion: tuple[float, float]) -> str:
+                 criterion: tuple[float, float, float]) -> str:
     width = max(len(k) for k in table)
     head = (f"{'solver':<{width}}  {'median ms':>9}  {'p99 ms':>8}  {'iter':>6}  {'evals':>6}"
             f"  {'gap max':>9}  {'gap p99':>9}")
@@ -336,13 +364,14 @@ def format_table(table: dict[str, dict[str, float]], loop_ms: list[float],
                      f"  {t['gap_p99']:>9.2e}")
     lines.append(f"closed-loop NNGPC.compute (whole sample): median {np.median(loop_ms):.3f} ms, "
                  f"p99 {np.percentile(loop_ms, 99):.3f} ms over {len(loop_ms)} samples")
-    lines.append(f"criterion + gradient: {criterion[0]:.2f} us compiled, {criterion[1]:.2f} us "
-                 "numpy (median)")
+    lines.append(f"criterion + gradient (median): {criterion[0]:.2f} us compiled called from "
+                 f"Python, {criterion[1]:.2f} us called from compiled code (the compiled "
+                 f"solver's), {criterion[2]:.2f} us numpy")
     return "\n".join(lines)
 
 
 def run(quick: bool = False, model_path: str | None = None, synthetic: bool = False
-        ) -> tuple[dict[str, dict[str, float]], list[float], tuple[float, float]]:
+        ) -> tuple[dict[str, dict[str, float]], list[float], tuple[float, float, float]]:
     """Solve the sampled problems with every solver (module docstring)."""
     if synthetic:
         model = pneumatic_like_model()

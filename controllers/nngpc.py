@@ -226,6 +226,12 @@ class GPCCriterion:
         value = compiled_value_and_grad(u, *self._compiled, self._grad)
         return value, self._grad.copy()
 
+    @property
+    def compiled_arguments(self) -> tuple:
+        """The loaded problem as :func:`plantlab.controllers.nngpc_kernel.value_and_grad`'s
+        arguments after ``u`` and before ``grad`` (views: they follow :meth:`set_problem`)."""
+        return self._compiled
+
     def minimize(self, x0: np.ndarray, constraints: LinearConstraints | None = None,
                  inverse_hessian: np.ndarray | None = None, **options: float) -> OptimResult:
         """:func:`controllers.optim.minimize_bfgs` of the loaded criterion from ``x0``,
@@ -456,14 +462,14 @@ class NNGPC(Controller):
         if self._y is None:
             self._y = np.full(self._n_y, out)
         else:
-            self._y = np.r_[out, self._y[:-1]]
+            self._y = _push(out, self._y)
         model = self.model
         n = model.lags.n
         y_hist = self._y[:n]
         if self.delay_compensation:
             lags = model.lags
-            phi = np.r_[self._y[1:n + 1], self._u[lags.d - 1:lags.d - 1 + lags.m]]
-            y_hist = np.r_[float(model.predict(phi)), self._y[1:n]]
+            phi = np.concatenate((self._y[1:n + 1], self._u[lags.d - 1:lags.d - 1 + lags.m]))
+            y_hist = np.concatenate(((float(model.predict(phi)),), self._y[1:n]))
         crit = self.criterion
         if self.preview is None:
             ref = np.full(crit.N2, float(r[self.output_index]))
@@ -472,7 +478,7 @@ class NNGPC(Controller):
                                   [self.output_index]) for i in range(1, crit.N2 + 1)])
         crit.set_problem(y_hist, self._u[:crit.n_past_inputs], ref, self._u[0])
         if self._solution is not None:
-            self._warm = np.r_[self._solution[1:], self._solution[-1]]
+            self._warm = np.concatenate((self._solution[1:], self._solution[-1:]))
         self._start = (self._warm, self._hessian if self.hessian_warm_start else None)
 
     @property
@@ -500,7 +506,7 @@ class NNGPC(Controller):
             limits = self.limits()
             active = int(np.count_nonzero(limits.a @ result.x > limits.b))
         u = applied[0]
-        self._u = np.r_[u, self._u[:-1]]
+        self._u = _push(u, self._u)
         self.stats.update(iterations=float(result.iterations),
                           evaluations=float(result.evaluations),
                           cost=result.value, cap_hit=float(result.cap_hit),
@@ -535,3 +541,12 @@ class NNGPC(Controller):
                 "delay_compensation": self.delay_compensation,
                 "lags": list(self.model.lags.as_tuple()), "hidden": self.model.n_hidden,
                 "dt": self.dt, "hessian_warm_start": self.hessian_warm_start, **self.options}
+
+
+def _push(value: float, history: np.ndarray) -> np.ndarray:
+    """``[value, history[:-1]]``: a newest-first history one sample on (``np.r_`` costs
+    about 15 us a call, a fifth of a solve)."""
+    out = np.empty_like(history)
+    out[0] = value
+    out[1:] = history[:-1]
+    return out
