@@ -138,6 +138,8 @@ def cmd_simulate(args: argparse.Namespace) -> None:
 
 
 def cmd_identify(args: argparse.Namespace) -> None:
+    if args.greybox is not None:
+        return _identify_greybox(args)
     from plantlab.identification.nnarx import Lags
     from plantlab.identification.pipeline import identify
 
@@ -151,6 +153,23 @@ def cmd_identify(args: argparse.Namespace) -> None:
     keys = ("one_step_nrmse", "k_step_nrmse", "simulation_nrmse")
     print(json.dumps({k: result.metrics[k] for k in keys}, indent=2))
     print(f"wrote {args.out}: model.npz, validation.json, datasets and figures")
+
+
+def _identify_greybox(args: argparse.Namespace) -> None:
+    from plantlab.identification.greybox_pipeline import identify
+
+    names = [n for n in args.greybox.split(",") if n] if args.greybox != "default" else None
+    rig = None
+    if args.rig:
+        try:
+            rig = {k: float(v) for k, v in (item.split("=") for item in args.rig.split(","))}
+        except ValueError as exc:
+            raise UsageError(f"--rig: NAME=VALUE,... ({exc})") from exc
+    with staged_output(args.out) as tmp:
+        metrics = identify(args.plant, tmp, names, rig, seed=args.seed)
+    print(json.dumps({"parameters": metrics["parameters"],
+                      "validation_nrmse": metrics["validation_nrmse"]}, indent=2))
+    print(f"wrote {args.out}: greybox.json, greybox.png")
 
 
 def _plant_of(traj: Trajectory) -> Any:
@@ -283,8 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
                                     "plant's own)")
     p.add_argument("--out", required=True, help="output folder")
 
-    p = command("identify", "excite a plant, fit an NNARX model, validate it", cmd_identify)
-    p.add_argument("plant", help=plant_help + "; single-input single-output only")
+    p = command("identify", "excite a plant, fit an NNARX model (or, --greybox, its MJCF "
+                "parameters), validate it", cmd_identify)
+    p.add_argument("plant", help=plant_help + "; NNARX: single-input single-output only")
     p.add_argument("--samples", type=int, default=pneumatic_servo.SAMPLES,
                    help="per dataset (train, validation)")
     p.add_argument("--hidden", type=int, default=pneumatic_servo.HIDDEN, help="hidden units")
@@ -293,6 +313,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--restarts", type=int, default=pneumatic_servo.RESTARTS,
                    help="Levenberg-Marquardt restarts")
     p.add_argument("--sweep", help="hidden-unit counts to compare, e.g. 2,4,6,8,12,16")
+    p.add_argument("--greybox", metavar="PARAM,PARAM|default",
+                   help="instead: fit these physical parameters of the plant's MJCF model to "
+                        "a rig's runs with mujoco.sysid (docs/identification.md)")
+    p.add_argument("--rig", metavar="PARAM=VALUE,...",
+                   help="with --greybox: the rig's true values (default: seeded, secret)")
     p.add_argument("--seed", type=int, default=0, help="excitation and training seed")
     p.add_argument("--out", required=True, help="output folder")
 

@@ -23,7 +23,9 @@ parameters are still wrong close to the data the residual compares it with.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+import io
+import logging
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import mujoco
@@ -43,8 +45,9 @@ class GreyBoxSetup:
     ----------
     parameters : tuple of str
         ``Params`` fields fitted by default.
-    x0 : tuple of float
-        Centre of the segments' initial states (the declared state).
+    x0 : tuple of float or None
+        Centre of the segments' initial states (the declared state); ``None``: the rig's
+        default state (the pneumatic servo's sealed chambers holding its own load).
     x0_spread : tuple of float
         Half-widths of the uniform initial states about ``x0``.
     input_share : float
@@ -54,7 +57,7 @@ class GreyBoxSetup:
     """
 
     parameters: tuple[str, ...]
-    x0: tuple[float, ...]
+    x0: tuple[float, ...] | None
     x0_spread: tuple[float, ...]
     input_share: float
     hold: tuple[float, float]
@@ -65,26 +68,27 @@ SETUPS: dict[str, GreyBoxSetup] = {
     # from rest, pole hanging down (stable), swinging under cart pushes of up to 30 N
     "cartpole": GreyBoxSetup(("cart_mass", "pole_mass", "cart_damping", "pole_damping"),
                              (0.0, np.pi, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), 0.03, (0.1, 0.5)),
+    # from rest at a random known configuration, joint torques of up to 15 N m
+    "arm": GreyBoxSetup(("link1_mass", "link2_mass", "link1_inertia", "link2_inertia",
+                         "joint_damping"),
+                        (0.0, 0.0, 0.0, 0.0), (1.5, 1.5, 0.0, 0.0), 0.1, (0.05, 0.3)),
+    # from rest at mid-stroke, valve commands of up to 1.5 V held 0.1-0.5 s
+    "pneumatic": GreyBoxSetup(("load_mass", "friction", "valve_area_per_volt"),
+                              None, (0.0, 0.0, 0.0, 0.0), 0.3, (0.1, 0.5)),
 }
 
 
 @dataclasses.dataclass(frozen=True)
 class Segment:
-    """One measured open-loop run: the known start, inputs held per sample and the rig's
-    measurements.
-
-    ``qpos`` and ``qvel`` have one row per sample time ``t = k dt``, ``k = 0..len(inputs)``
-    (row 0: the start, measured), ``inputs`` one row per sample; ``qpos0`` and ``qvel0``
-    are the start the rig was set to.
-    """
+    """One measured open-loop run: the known start, the inputs held per sample and the
+    measured declared states, one row per sample time ``t = k dt``, ``k = 0..len(inputs)``
+    (row 0: the start, measured)."""
 
     dt: float
     substeps: int
-    qpos0: np.ndarray
-    qvel0: np.ndarray
+    x0: np.ndarray
     inputs: np.ndarray
-    qpos: np.ndarray
-    qvel: np.ndarray
+    states: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,36 +122,34 @@ class GreyBoxResult:
 
 
 def record(rig: Plant, segments: int, duration: float, setup: GreyBoxSetup,
-           seed: int = 0) -> list[Segment]:
-    """``segments`` runs of ``duration`` s of ``rig`` under the setup's excitation.
+           noise: float | Sequence[float] = 0.0, seed: int = 0) -> list[Segment]:
+    """``segments`` runs of ``duration`` s of ``rig`` under the setup's excitation, its
+    declared states measured with Gaussian noise of std ``noise`` (per state).
 
     Raises
     ------
     IdentificationError
-        For too few segments or samples.
+        For too few segments or samples, or a bad noise vector.
     """
     samples = int(round(duration / rig.dt))
     if segments < 1 or samples < 2:
         raise IdentificationError("grey-box data needs >= 1 segment of >= 2 samples")
+    try:
+        std = np.broadcast_to(np.asarray(noise, float), (rig.nx,))
+    except ValueError as exc:
+        raise IdentificationError(f"noise: a scalar or {rig.nx} values") from exc
     rng = np.random.default_rng(seed)
     lo, hi = setup.input_share * rig.u_min, setup.input_share * rig.u_max
     out = []
+    centre = rig.default_state() if setup.x0 is None else np.asarray(setup.x0, float)
     for k in range(segments):
-        x0 = np.asarray(setup.x0) + rng.uniform(-1, 1, rig.nx) * np.asarray(setup.x0_spread)
+        x0 = centre + rng.uniform(-1, 1, rig.nx) * np.asarray(setup.x0_spread)
         inputs = np.column_stack([
             aprbs(samples, rig.dt, lo[j], hi[j], *setup.hold, seed=seed * 1000 + k * rig.nu + j)
             for j in range(rig.nu)])
-        rig.reset(x0)
-        qpos, qvel = [rig.data.qpos.copy()], [rig.data.qvel.copy()]
-        for u in inputs:
-            rig.step(u)
-            qpos.append(rig.data.qpos.copy())
-            qvel.append(rig.data.qvel.copy())
-        noise = rig.noise_std.max(initial=0.0)
-        qpos, qvel = np.array(qpos), np.array(qvel)
-        out.append(Segment(rig.dt, rig.substeps, qpos[0].copy(), qvel[0].copy(), inputs,
-                           qpos + noise * rng.standard_normal(qpos.shape),
-                           qvel + noise * rng.standard_normal(qvel.shape)))
+        states = replay(rig, Segment(rig.dt, rig.substeps, x0, inputs, np.empty(0)))
+        out.append(Segment(rig.dt, rig.substeps, x0, inputs,
+                           states + std * rng.standard_normal(states.shape)))
     return out
 
 
@@ -156,10 +158,16 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
         max_iterations: int = 100) -> GreyBoxResult:
     """Fit ``parameters`` of ``plant``'s model to ``data`` with ``mujoco.sysid``.
 
+    A plant whose states are all MuJoCo's is replayed by the toolbox itself
+    (``mujoco.rollout`` on the candidate model, its residual on ``qpos`` and ``qvel``); a
+    plant with states outside MuJoCo (the pneumatic chambers) is replayed by the plant
+    class (its own substep loop), with the toolbox's normalisation, optimiser
+    (``mujoco.minimize.least_squares``) and intervals on that residual.
+
     Parameters
     ----------
     plant : str
-        Registered plant name (a MuJoCo plant without Python-integrated states).
+        Registered plant name.
     data : sequence of Segment
         Measured segments (:func:`record`).
     parameters : sequence of str, optional
@@ -180,9 +188,6 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
     from mujoco import sysid
 
     cls = plant_class(plant)
-    if cls.python_dynamics:
-        raise IdentificationError(f"{plant}: its states are not all MuJoCo's; the grey-box "
-                                  "fit replays the data in mujoco.rollout")
     names = tuple(parameters or _setup(plant).parameters)
     nominal = cls.Params()
     fields = {f.name for f in dataclasses.fields(nominal)}
@@ -200,39 +205,109 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
         params.add(sysid.Parameter(name, nominal=value, min_value=low, max_value=high))
     dt, substeps = data[0].dt, data[0].substeps
 
-    def build(p: Any, spec: mujoco.MjSpec | None = None) -> mujoco.MjModel:
-        return cls(dt=dt, substeps=substeps, **{n: float(p[n].value[0]) for n in names}).model
+    def make(x: np.ndarray) -> Plant:
+        return cls(dt=dt, substeps=substeps, **dict(zip(names, map(float, x), strict=True)))
 
-    model = build(params)
+    start_vector = params.as_vector().copy()
+    run = _plant_replay if cls.python_dynamics else _sysid_replay
+    x, jac, residual, channels = run(make, data, params, max_iterations)
+    # intervals in units of the start values: with the Jacobian's columns in SI (a valve
+    # area of 2e-7 m^2/V beside a friction of 1e2 N s/m) J'J's eigenvalues span 1e18 and
+    # calculate_intervals calls the smaller directions unidentifiable
+    scale = np.where(start_vector > 0, start_vector, params.get_bounds()[1])
+    _, pooled = sysid.calculate_intervals([residual], jac * scale)
+    return GreyBoxResult(plant, names, start_vector, x,
+                         scale * robust_interval(residual, jac * scale, len(data), channels),
+                         scale * np.asarray(pooled), float(np.sqrt(np.mean(residual**2))))
+
+
+def _sysid_replay(make: Callable[[np.ndarray], Plant], data: Sequence[Segment], params: Any,
+                  max_iterations: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The toolbox's own pipeline: ``(estimate, Jacobian, residual, channels)``."""
+    from mujoco import sysid
+
+    def build(p: Any, spec: mujoco.MjSpec | None = None) -> mujoco.MjModel:
+        return make(p.as_vector()).model
+
+    reference = make(params.as_vector())
+    select = reference.physics_selection()
+    if select is None or select.shape[0] != select.shape[1]:
+        raise IdentificationError(f"{reference.name}: its declared state is not MuJoCo's "
+                                  "qpos and qvel")
+    to_physics = np.linalg.inv(select)
+    model = reference.model
     joints = [model.joint(j).name for j in range(model.njnt)]
     observed = [f"{j}_qpos" for j in joints] + [f"{j}_qvel" for j in joints]
-    reference = cls(dt=dt, substeps=substeps)
-    h = model.opt.timestep
     initial, controls, measured = [], [], []
     for seg in data:
         ctrl = np.repeat(np.array([reference.control_vector(u) for u in seg.inputs]),
                          seg.substeps, axis=0)
-        steps = np.arange(len(ctrl) + 1) * h
-        initial.append(sysid.create_initial_state(model, seg.qpos0, seg.qvel0))
-        controls.append(sysid.TimeSeries(steps[:-1], ctrl))
-        times = np.arange(len(seg.qpos)) * seg.dt
+        x0 = to_physics @ seg.x0
+        initial.append(sysid.create_initial_state(model, x0[:model.nq], x0[model.nq:]))
+        controls.append(sysid.TimeSeries(np.arange(len(ctrl)) * model.opt.timestep, ctrl))
         measured.append(sysid.TimeSeries.from_names(
-            times, np.hstack([seg.qpos, seg.qvel]), model, observed))
-    sequences = sysid.ModelSequences(plant, reference.spec, [f"segment_{k}" for k in
-                                                            range(len(data))],
-                                     initial, controls, measured,
-                                     allow_missing_sensors=True)  # qpos/qvel, no sensors
+            np.arange(len(seg.states)) * seg.dt, seg.states @ to_physics.T, model, observed))
+    absl = logging.getLogger("absl")
+    absl.addFilter(_expected_sensor_warning)  # qpos/qvel are observed, not MJCF sensors
+    try:
+        sequences = sysid.ModelSequences(reference.name, reference.spec,
+                                         [f"segment_{k}" for k in range(len(data))],
+                                         initial, controls, measured,
+                                         allow_missing_sensors=True)
+    finally:
+        absl.removeFilter(_expected_sensor_warning)
     residual_fn = sysid.build_residual_fn(models_sequences=[sequences], build_model=build)
-    start_vector = params.as_vector().copy()
+    # the backend logs every iteration (its Jacobian comes from that log, so it cannot be
+    # silenced through sysid.optimize): the lines go to a buffer
     estimate, result = sysid.optimize(params, residual_fn, optimizer="mujoco", verbose=False,
-                                      max_iters=max_iterations)
-    x = estimate.as_vector()
-    residuals = residual_fn(x, estimate)[0]
-    _, pooled = sysid.calculate_intervals(residuals, result.jac)
-    stacked = np.concatenate(residuals)
-    return GreyBoxResult(plant, names, start_vector, x.copy(),
-                         robust_interval(stacked, result.jac, len(data), len(observed)),
-                         np.asarray(pooled), float(np.sqrt(np.mean(stacked**2))))
+                                      max_iters=max_iterations, output=io.StringIO())
+    x = estimate.as_vector().copy()
+    return x, result.jac, np.concatenate(residual_fn(x, estimate)[0]), len(observed)
+
+
+def _plant_replay(make: Callable[[np.ndarray], Plant], data: Sequence[Segment], params: Any,
+                  max_iterations: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The plant class replays each segment (states outside MuJoCo); the residual is the
+    toolbox's (measured minus predicted declared states after the start, each channel of
+    each segment normalised by ``sysid.normalize_residual``), minimised by
+    ``mujoco.minimize.least_squares``: ``(estimate, Jacobian, residual, channels)``."""
+    from mujoco import minimize, sysid
+
+    def residual_at(x: np.ndarray) -> np.ndarray:
+        plant = make(x)
+        parts = []
+        for seg in data:
+            measured = seg.states[1:]
+            parts.append(sysid.normalize_residual(measured - replay(plant, seg)[1:],
+                                                  measured).ravel())
+        return np.concatenate(parts)
+
+    # the optimiser and its finite differences work on z = x / scale (all near 1)
+    low, high = params.get_bounds()
+    scale = np.where(params.as_vector() > 0, params.as_vector(), high)
+
+    def residual(z: np.ndarray) -> np.ndarray:
+        return np.column_stack([residual_at(column * scale) for column in z.T])
+
+    z, _ = minimize.least_squares(params.as_vector() / scale, residual,
+                                  bounds=(low / scale, high / scale), max_iter=max_iterations,
+                                  verbose=minimize.Verbosity.SILENT)
+    z = np.asarray(z, float).reshape(-1)
+    r = residual_at(z * scale)
+    jac = minimize.jacobian_fd(residual, z[:, None], r[:, None], np.finfo(float).eps ** 0.5,
+                               0, [(low / scale)[:, None], (high / scale)[:, None]])[0]
+    return z * scale, np.asarray(jac, float) / scale, r, data[0].states.shape[1]
+
+
+def replay(plant: Plant, segment: Segment) -> np.ndarray:
+    """``plant``'s declared states along ``segment``'s inputs from its start, one row per
+    sample time (row 0: the start)."""
+    plant.reset(segment.x0)
+    states = [plant.state()]
+    for u in segment.inputs:
+        plant.step(u)
+        states.append(plant.state())
+    return np.array(states)
 
 
 def robust_interval(residual: np.ndarray, jac: np.ndarray, segments: int, channels: int,
@@ -252,6 +327,12 @@ def robust_interval(residual: np.ndarray, jac: np.ndarray, segments: int, channe
     jtj_inv = np.linalg.pinv(jac.T @ jac)
     meat = np.einsum("stcp,stcq->pq", j * variance, j)
     return z * np.sqrt(np.diag(jtj_inv @ meat @ jtj_inv))
+
+
+def _expected_sensor_warning(record: logging.LogRecord) -> bool:
+    """A logging filter: drop ``mujoco.sysid``'s warning that the observations are not MJCF
+    sensors (this module observes ``qpos`` and ``qvel`` on purpose)."""
+    return not record.getMessage().startswith("Sensor data dimension")
 
 
 def _setup(plant: str) -> GreyBoxSetup:

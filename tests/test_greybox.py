@@ -2,28 +2,22 @@
 
 from __future__ import annotations
 
-import logging
+import json
 
 import numpy as np
 import pytest
 
 from plantlab import plants
+from plantlab.cli import main
 from plantlab.identification import greybox
 from plantlab.identification.errors import IdentificationError
 
 TRUTH = {"cart_mass": 9.2, "pole_mass": 1.7, "cart_damping": 0.8, "pole_damping": 0.05}
 
 
-@pytest.fixture(autouse=True)
-def _quiet_sysid():
-    logging.disable(logging.WARNING)  # sysid warns that qpos/qvel are not MJCF sensors
-    yield
-    logging.disable(logging.NOTSET)
-
-
 def rig_data(noise: float, seed: int) -> list[greybox.Segment]:
-    rig = plants.make("cartpole", noise_std=noise, **TRUTH)
-    return greybox.record(rig, 6, 2.0, greybox.SETUPS["cartpole"], seed=seed)
+    rig = plants.make("cartpole", **TRUTH)
+    return greybox.record(rig, 6, 2.0, greybox.SETUPS["cartpole"], noise=noise, seed=seed)
 
 
 def test_noise_free_data_give_the_rig_exactly():
@@ -36,9 +30,9 @@ def test_noise_free_data_give_the_rig_exactly():
 
 
 def test_noisy_data_recover_the_rig_within_the_intervals():
-    """1 mm / 1 mrad noise: every estimate within its 95 % interval on seeds 1 and 3 (over
-    seeds 0-9, 37 of 40 were; mujoco.sysid's pooled intervals are narrower and held 11 of
-    16 on seeds 0-3), and within 0.5 % of the truth."""
+    """1e-3 noise on every state: every estimate within its 95 % interval on seeds 1 and 3
+    (over seeds 0-9, 38 of 40 were; 35 of 40 within mujoco.sysid's pooled intervals), and
+    within 0.5 % of the truth."""
     for seed in (1, 3):
         result = greybox.fit("cartpole", rig_data(1e-3, seed),
                              start={"cart_damping": 0.3, "pole_damping": 0.02})
@@ -49,15 +43,75 @@ def test_noisy_data_recover_the_rig_within_the_intervals():
         assert np.all(result.interval > result.pooled_interval * 0.9)
 
 
+ARM_TRUTH = {"link1_mass": 2.3, "link2_mass": 0.75, "link1_inertia": 0.07,
+             "link2_inertia": 0.018, "joint_damping": 0.4}
+
+
+def test_arm_masses_inertias_and_damping_are_recovered():
+    """The rehab arm from 2 / 0.85 kg, 0.061 / 0.020 kg m^2, damping 0.1: four 1 s runs
+    from rest at random configurations, 1e-3 noise; every estimate within its 95 %
+    interval on seed 1 and within 0.1 % (seeds 0-9: 42 of 50 inside; seed 8 ends in
+    another local minimum, 120 % off)."""
+    rig = plants.make("arm", **ARM_TRUTH)
+    data = greybox.record(rig, 4, 1.0, greybox.SETUPS["arm"], noise=1e-3, seed=1)
+    result = greybox.fit("arm", data, start={"joint_damping": 0.1})
+    rows = result.table(ARM_TRUTH)
+    assert all(r["within_interval"] == "True" for r in rows), rows
+    truth = np.array([ARM_TRUTH[n] for n in result.names])
+    assert np.all(np.abs(result.estimate - truth) <= 1e-3 * truth)
+
+
+PNEUMATIC_TRUTH = {"load_mass": 11.5, "friction": 120.0, "valve_area_per_volt": 2.3e-7}
+
+
+@pytest.mark.parametrize(("noise", "seed"), [(0.0, 0), ((1e-4, 1e-3, 100.0, 100.0), 0)])
+def test_pneumatic_load_friction_and_valve_gain_are_recovered(noise, seed):
+    """The chambers are outside MuJoCo: the plant class replays the runs. From 10 kg,
+    100 N s/m, 2e-7 m^2/V: exact (1e-9) without noise; with 0.1 mm, 1 mm/s and 100 Pa of
+    noise every estimate within its interval (seeds 0-9: 26 of 30) and within 1 %."""
+    rig = plants.make("pneumatic", **PNEUMATIC_TRUTH)
+    data = greybox.record(rig, 4, 3.0, greybox.SETUPS["pneumatic"], noise=noise, seed=seed)
+    result = greybox.fit("pneumatic", data)
+    truth = np.array([PNEUMATIC_TRUTH[n] for n in result.names])
+    if noise == 0.0:
+        np.testing.assert_allclose(result.estimate, truth, rtol=1e-9)
+    else:
+        rows = result.table(PNEUMATIC_TRUTH)
+        assert all(r["within_interval"] == "True" for r in rows), rows
+        assert np.all(np.abs(result.estimate - truth) <= 1e-2 * truth)
+
+
 def test_bad_requests_are_refused():
     data = rig_data(0.0, 0)[:1]
     with pytest.raises(IdentificationError, match="unknown parameter"):
         greybox.fit("cartpole", data, ["pole_colour"])
-    with pytest.raises(IdentificationError, match="not all MuJoCo"):
-        greybox.fit("pneumatic", data)
+    with pytest.raises(IdentificationError, match="noise"):
+        greybox.record(plants.make("cartpole"), 1, 1.0, greybox.SETUPS["cartpole"],
+                       noise=[1.0, 2.0])
     with pytest.raises(IdentificationError, match="no default grey-box"):
         greybox.fit("omni", data)
     with pytest.raises(IdentificationError, match="at least one segment"):
         greybox.fit("cartpole", [])
     with pytest.raises(IdentificationError, match=">= 2 samples"):
         greybox.record(plants.make("cartpole"), 1, 0.0, greybox.SETUPS["cartpole"])
+
+
+def test_identify_greybox_command_writes_results_and_validates(tmp_path, capsys):
+    """The command on a secret, seeded rig: every estimate inside its interval, the
+    identified model 10x closer to fresh runs than the nominal one, outputs with their
+    metadata; a bad --rig is a usage error that writes nothing."""
+    out = tmp_path / "gb"
+    assert main(["identify", "cartpole", "--greybox", "default", "--out", str(out)]) == 0
+    metrics = json.loads((out / "greybox.json").read_text())
+    assert (out / "greybox.png").stat().st_size > 0
+    assert all(r["within_interval"] == "True" for r in metrics["parameters"])
+    nominal, identified = (metrics["validation_nrmse"][k] for k in ("nominal", "identified"))
+    assert all(identified[s] < 0.1 * nominal[s] for s in nominal)
+    assert metrics["seed"] == 0 and "mujoco" in metrics["versions"]
+    assert "Sensor data dimension" not in capsys.readouterr().err
+    bad = tmp_path / "bad"
+    assert main(["identify", "cartpole", "--greybox", "cart_mass", "--rig", "cart_mass",
+                 "--out", str(bad)]) == 2
+    assert main(["identify", "cartpole", "--greybox", "cart_mass", "--rig", "pole_mass=1",
+                 "--out", str(bad)]) != 0
+    assert not bad.exists()

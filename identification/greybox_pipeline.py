@@ -1,0 +1,108 @@
+"""``plantlab identify PLANT --greybox``: a rig with secretly changed parameters, its runs,
+the grey-box fit (:mod:`plantlab.identification.greybox`), validation on fresh runs,
+``greybox.json`` and ``greybox.png``."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plantlab.identification import greybox
+from plantlab.identification.errors import IdentificationError
+from plantlab.identification.validation import nrmse
+from plantlab.plants.figures import plt, save_figure
+from plantlab.plants.registry import plant_class
+from plantlab.plants.trajectory import package_versions, write_json
+
+#: the rig's secret values, as multiples of the nominal ones (seeded); a nominal 0 (a
+#: damping) becomes a value in [0.2, 1] of its own units
+RIG_FACTORS = (0.8, 1.25)
+#: default measurement noise (std per declared state)
+NOISE = {"cartpole": 1e-3, "arm": 1e-3, "pneumatic": (1e-4, 1e-3, 100.0, 100.0)}
+#: default runs: segments and seconds each
+RUNS = {"cartpole": (6, 2.0), "arm": (4, 1.0), "pneumatic": (4, 3.0)}
+
+
+def secret_rig(plant: str, parameters: Sequence[str], seed: int) -> dict[str, float]:
+    """Seeded rig values of ``parameters`` (see :data:`RIG_FACTORS`)."""
+    nominal = plant_class(plant).Params()
+    rng = np.random.default_rng(10_000 + seed)
+    rig = {}
+    for name in parameters:
+        value = float(getattr(nominal, name))
+        rig[name] = value * rng.uniform(*RIG_FACTORS) if value > 0 else rng.uniform(0.2, 1.0)
+    return rig
+
+
+def identify(plant: str, out: Path, parameters: Sequence[str] | None = None,
+             rig: dict[str, float] | None = None, segments: int | None = None,
+             duration: float | None = None, noise: Any = None, seed: int = 0) -> dict[str, Any]:
+    """Record the rig, fit, validate on fresh runs (seed + 1), write the results.
+
+    Returns the metrics written to ``out / "greybox.json"``.
+
+    Raises
+    ------
+    IdentificationError
+        For a plant without a default problem or a rig value for a parameter not fitted.
+    """
+    setup = greybox.SETUPS.get(plant)
+    if setup is None:
+        raise IdentificationError(f"{plant}: no default grey-box problem (plants with one: "
+                                  f"{', '.join(greybox.SETUPS)})")
+    names = tuple(parameters or setup.parameters)
+    truth = rig if rig is not None else secret_rig(plant, names, seed)
+    extra = sorted(set(truth) - set(names))
+    if extra:
+        raise IdentificationError(f"rig values for parameters not fitted: {', '.join(extra)}")
+    default_segments, default_duration = RUNS.get(plant, (4, 2.0))
+    segments = segments or default_segments
+    duration = duration or default_duration
+    noise = NOISE.get(plant, 0.0) if noise is None else noise
+    cls = plant_class(plant)
+    rig_plant = cls(**truth)
+    train = greybox.record(rig_plant, segments, duration, setup, noise=noise, seed=seed)
+    fresh = greybox.record(rig_plant, segments, duration, setup, noise=noise, seed=seed + 1)
+    result = greybox.fit(plant, train, names)
+    fitted = cls(**dict(zip(names, map(float, result.estimate), strict=True)))
+    nominal = cls()
+    measured = np.vstack([seg.states for seg in fresh])
+    predictions = {label: np.vstack([greybox.replay(model, seg) for seg in fresh])
+                   for label, model in (("nominal", nominal), ("identified", fitted))}
+    validation = {label: {name: nrmse(measured[:, i], pred[:, i])
+                          for i, name in enumerate(cls.state_signal.names)}
+                  for label, pred in predictions.items()}
+    metrics = {
+        "plant": plant, "seed": seed, "segments": segments, "duration_s": duration,
+        "noise_std": np.broadcast_to(np.asarray(noise, float), (rig_plant.nx,)).tolist(),
+        "setup": dataclasses.asdict(setup), "parameters": result.table(truth),
+        "residual_rms": result.residual_rms, "validation_nrmse": validation,
+        "versions": package_versions(),
+    }
+    write_json(out / "greybox.json", metrics)
+    plot_validation(cls.state_signal.names, fresh[0], dt=fresh[0].dt,
+                    predictions={k: greybox.replay(m, fresh[0]) for k, m in
+                                 (("nominal", nominal), ("identified", fitted))},
+                    path=out / "greybox.png")
+    return metrics
+
+
+def plot_validation(names: Sequence[str], segment: greybox.Segment, dt: float,
+                    predictions: dict[str, np.ndarray], path: Path) -> Path:
+    """A fresh run measured beside the nominal and the identified model's replays."""
+    t = np.arange(len(segment.states)) * dt
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 1.8 * len(names)), sharex=True)
+    for i, (ax, name) in enumerate(zip(np.atleast_1d(axes), names, strict=True)):
+        ax.plot(t, segment.states[:, i], "k.", ms=2, label="measured (rig)")
+        for (label, states), style in zip(predictions.items(), ("C1--", "C0-"), strict=True):
+            ax.plot(t, states[:, i], style, lw=1.2, label=label)
+        ax.set_ylabel(name)
+    np.atleast_1d(axes)[0].legend(loc="upper right", fontsize=8)
+    np.atleast_1d(axes)[-1].set_xlabel("time (s)")
+    fig.suptitle("grey-box validation on a fresh run")
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=110)
