@@ -1,4 +1,5 @@
-"""NNARX training speed: Levenberg-Marquardt (ours, numpy) vs torch L-BFGS and Adam.
+"""NNARX training speed: Levenberg-Marquardt (ours, numpy) vs torch L-BFGS and Adam; and
+NNARX accuracy against SysIdentPy's polynomial NARX (FROLS) and NARXNN.
 
 Run ``python -m plantlab.bench.identification [--quick] [--json] [--data PATH.npz]``. The study's
 model, NNARX(4, 4, 1) with 12 hidden units (121 weights), is trained from the same seeded
@@ -9,6 +10,15 @@ all on the same criterion ``PI`` (weight decay 1e-4). Rows, for each torch peer:
 - ``train_seconds``: wall time of the training call (best of the repeats);
 - ``criterion``: final ``PI`` (lower is better, so a ratio < 1 favours LM);
 - ``iterations``: LM accepted steps vs the peer's iterations.
+
+On the pneumatic data, :func:`peer_scores` adds ``nnarx/peer/*`` rows: the study's
+NNARX trained as the pipeline does (5 LM restarts; 1 with ``--quick``) against
+SysIdentPy's FROLS (polynomial degree 2, lags 4/4, AIC) and NARXNN (the same lags, 12
+tanh units, Adam; 30 epochs with ``--quick``, else 300), fitted on the same training data
+and scored on a second collection (seed + 1): validation NRMSE one step ahead, 10 steps
+ahead (pure: each sample from the measurements 10 samples before it) and in SysIdentPy's
+blocks of 10 (``predict(steps_ahead=10)``: free runs restarted every 10 samples, so the
+error averages horizons 1-10), and training seconds.
 
 By default the data are 3000 samples collected from the MuJoCo pneumatic servo as the
 study's pipeline collects them (:func:`identification.collect.collect`); ``--data`` takes
@@ -37,8 +47,22 @@ from plantlab.bench.common import parser as bench_parser
 from plantlab.identification.collect import collect  # noqa: E402
 from plantlab.identification.dataset import Dataset  # noqa: E402
 from plantlab.identification.nnarx import NNARXModel, Scaling  # noqa: E402
-from plantlab.identification.training import TrainingResult, train_lm, train_torch  # noqa: E402
+from plantlab.identification.training import (  # noqa: E402
+    TrainingResult,
+    fit_nnarx,
+    train_lm,
+    train_torch,
+)
+from plantlab.identification.validation import (  # noqa: E402
+    block_prediction,
+    k_step,
+    nrmse,
+    one_step,
+)
 from plantlab.studies.pneumatic_servo import HIDDEN, LAGS, SAMPLES  # noqa: E402
+
+#: the horizon of the peer comparison (the NNGPC's N2)
+PEER_K = 10
 
 
 def synthetic_data(samples: int = SAMPLES, noise: float = 0.02, seed: int = 0) -> Dataset:
@@ -88,7 +112,82 @@ def run(quick: bool = False, data: Dataset | None = None, seed: int = 0) -> list
         rows += [row("nnarx121/train_seconds", ours.seconds, "s", peer, result.seconds),
                  row("nnarx121/criterion", ours.criterion, "PI", peer, result.criterion),
                  row("nnarx121/iterations", ours.iterations, "it", peer, result.iterations)]
+    if data.metadata.get("plant") == "pneumatic":
+        validation = pneumatic_data(len(data), seed=seed + 1)
+        rows += peer_rows(peer_scores(data, validation, quick, seed))
     return rows
+
+
+def sysidentpy_k_step(model: Any, x: np.ndarray, y: np.ndarray, k: int) -> np.ndarray:
+    """Pure ``k``-step-ahead predictions of a SysIdentPy model (each sample from the
+    measured outputs ``k`` samples before it): the last sample of each of its
+    ``predict(steps_ahead=k)`` blocks, over ``k`` shifted starts. Aligned with
+    ``y[max_lag:]``; samples no block ends on before ``max_lag + k - 1`` are NaN."""
+    out = np.full(len(y), np.nan)
+    lag = model.max_lag
+    for shift in range(k):
+        pred = model.predict(X=x[shift:], y=y[shift:], steps_ahead=k)[:, 0]
+        ends = np.arange(lag + k - 1, len(pred), k)
+        out[shift + ends] = pred[ends]
+    return out[lag:]
+
+
+def _scores(y: np.ndarray, one: np.ndarray, kth: np.ndarray, block: np.ndarray,
+            seconds: float) -> dict[str, float]:
+    valid = ~np.isnan(kth)
+    return {"one_step_nrmse": nrmse(y, one), "k_step_nrmse": nrmse(y[valid], kth[valid]),
+            "block_nrmse": nrmse(y, block), "train_seconds": seconds}
+
+
+def peer_scores(train: Dataset, validation: Dataset, quick: bool = False, seed: int = 0,
+                k: int = PEER_K) -> dict[str, dict[str, float]]:
+    """Ours (LM, the study's NNARX(4,4,1), 12 units), SysIdentPy's polynomial NARX (FROLS,
+    degree 2, lags 4/4, AIC over 15 terms) and its ``NARXNN`` (the same lags, 12 tanh
+    units, Adam) on the same data: validation NRMSE one step, ``k`` steps (pure) and in
+    SysIdentPy's blocks of ``k``, and training seconds."""
+    import time
+
+    import torch
+    from sysidentpy.basis_function import Polynomial
+    from sysidentpy.model_structure_selection import FROLS
+    from sysidentpy.neural_network import NARXNN
+
+    xt, yt = train.u[:, None], train.y[:, None]
+    xv, yv = validation.u[:, None], validation.y[:, None]
+    target = validation.y[LAGS.max_lag:]
+    start = time.perf_counter()
+    ours = fit_nnarx(train, LAGS, HIDDEN, restarts=1 if quick else 5, seed=seed).model
+    scores = {"ours (LM)": _scores(target, one_step(ours, validation),
+                                   k_step(ours, validation, k),
+                                   block_prediction(ours, validation, k),
+                                   time.perf_counter() - start)}
+    torch.manual_seed(seed)
+    peers = {
+        "SysIdentPy FROLS": FROLS(order_selection=True, n_info_values=15, ylag=4, xlag=4,
+                                  info_criteria="aic", basis_function=Polynomial(degree=2)),
+        "SysIdentPy NARXNN": NARXNN(
+            ylag=4, xlag=4, basis_function=Polynomial(degree=1), epochs=30 if quick else 300,
+            net=torch.nn.Sequential(torch.nn.Linear(8, HIDDEN), torch.nn.Tanh(),
+                                    torch.nn.Linear(HIDDEN, 1)),  # float32, its dtype
+            random_state=seed),
+    }
+    for name, peer in peers.items():
+        start = time.perf_counter()
+        peer.fit(X=xt, y=yt)
+        seconds = time.perf_counter() - start
+        lag = peer.max_lag
+        scores[name] = _scores(target, peer.predict(X=xv, y=yv, steps_ahead=1)[lag:, 0],
+                               sysidentpy_k_step(peer, xv, yv, k),
+                               peer.predict(X=xv, y=yv, steps_ahead=k)[lag:, 0], seconds)
+    return scores
+
+
+def peer_rows(scores: dict[str, dict[str, float]]) -> list[dict[str, Any]]:
+    """Ours against each SysIdentPy model, per score."""
+    ours = scores["ours (LM)"]
+    return [row(f"nnarx/peer/{metric}", ours[metric], "NRMSE" if "nrmse" in metric else "s",
+                name, value[metric])
+            for name, value in scores.items() if name != "ours (LM)" for metric in value]
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -106,6 +106,80 @@ def weight_jacobian(model: NNARXModel, phi_n: np.ndarray) -> np.ndarray:
     return np.hstack([d_w1, a, ones])
 
 
+@dataclasses.dataclass(frozen=True)
+class PredictionProblem:
+    """The residuals LM minimises and their Jacobian: ``horizon = 1`` the one-step
+    prediction errors (NNSYSID's criterion); ``horizon = k > 1`` the errors of the
+    recursive predictions ``yhat(o + i | o - 1)``, ``i = 0..k-1``, from every origin ``o``
+    with ``k`` targets left (a multi-step, or output-error over ``k`` samples, criterion:
+    the horizon the NNGPC plans over).
+
+    Row ``o`` of the normalised data holds the regressor of target ``o``; in the
+    recursion the output lags ``lag <= i`` are the predictions, and
+    ``d yhat_i / d theta = d g / d theta + sum_lag d g / d y_lag * d yhat_{i-lag} / d theta``.
+    """
+
+    phi_n: np.ndarray
+    target_n: np.ndarray
+    horizon: int
+    n_lags: int
+
+    @classmethod
+    def of(cls, model: NNARXModel, data: Dataset, horizon: int = 1) -> PredictionProblem:
+        _check_positive_int("horizon", horizon)
+        phi_n, target_n = normalised_problem(model, data)
+        if target_n.size < horizon:
+            raise IdentificationError(f"{target_n.size} targets are too few for horizon "
+                                      f"{horizon}")
+        return cls(phi_n, target_n, int(horizon), model.lags.n)
+
+    @property
+    def origins(self) -> int:
+        return self.target_n.size - self.horizon + 1
+
+    def _steps(self, model: NNARXModel, jacobian: bool
+               ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Predictions ``(origins, horizon)`` and, if asked, their Jacobian
+        ``(origins, horizon, n_weights)``."""
+        count, k, n = self.origins, self.horizon, self.n_lags
+        pred = np.empty((count, k))
+        jac = np.empty((count, k, model.n_weights)) if jacobian else None
+        slope = model.w1[:, :n].T  # d (w1 phi) / d y_lag, (n, hidden)
+        for i in range(k):
+            phi = self.phi_n[i:i + count].copy()
+            for lag in range(1, min(i, n) + 1):
+                phi[:, lag - 1] = pred[:, i - lag]
+            pred[:, i] = model.predict_normalised(phi)
+            if jac is not None:
+                jac[:, i] = weight_jacobian(model, phi)
+                if min(i, n):
+                    gain = (1.0 - model.hidden(phi) ** 2) * model.w2[:-1]  # (count, hidden)
+                    for lag in range(1, min(i, n) + 1):
+                        jac[:, i] += (gain @ slope[lag - 1])[:, None] * jac[:, i - lag]
+        return pred, jac
+
+    def residuals(self, model: NNARXModel) -> np.ndarray:
+        """Normalised prediction errors, flattened (origin-major)."""
+        if self.horizon == 1:
+            return residuals(model, self.phi_n, self.target_n)
+        pred, _ = self._steps(model, jacobian=False)
+        targets = np.lib.stride_tricks.sliding_window_view(self.target_n, self.horizon)
+        return (targets - pred).ravel()
+
+    def jacobian(self, model: NNARXModel) -> np.ndarray:
+        """``d yhat / d theta`` of the flattened predictions."""
+        if self.horizon == 1:
+            return weight_jacobian(model, self.phi_n)
+        _, jac = self._steps(model, jacobian=True)
+        return jac.reshape(-1, model.n_weights)
+
+    def criterion(self, model: NNARXModel, weight_decay: float) -> float:
+        """``PI = (e'e + weight_decay * theta'theta) / (2 N)``, ``N`` residuals."""
+        e = self.residuals(model)
+        theta = model.theta
+        return float((e @ e + weight_decay * theta @ theta) / (2 * e.size))
+
+
 def _check_weight_decay(weight_decay: float) -> None:
     if not (np.isfinite(weight_decay) and weight_decay >= 0):
         raise IdentificationError(f"weight_decay must be finite and >= 0, got {weight_decay!r}")
@@ -126,7 +200,7 @@ def marquardt_lambda(lam: float, ratio: float) -> float:
 
 def train_lm(model: NNARXModel, data: Dataset, *, weight_decay: float = 1e-4,
              max_iter: int = 500, crit_term: float = 1e-7, grad_term: float = 1e-4,
-             param_term: float = 1e-3, lambda0: float = 1.0,
+             param_term: float = 1e-3, lambda0: float = 1.0, horizon: int = 1,
              progress: bool = False) -> TrainingResult:
     """Levenberg-Marquardt training as NNSYSID's ``marq``.
 
@@ -159,6 +233,9 @@ def train_lm(model: NNARXModel, data: Dataset, *, weight_decay: float = 1e-4,
         Stopping tests (above); NNSYSID's defaults.
     lambda0 : float
         Initial Marquardt parameter.
+    horizon : int
+        Prediction horizon of the residuals (:class:`PredictionProblem`): 1 is NNSYSID's
+        one-step criterion.
     progress : bool
         Show a tqdm bar of accepted iterations.
 
@@ -170,22 +247,22 @@ def train_lm(model: NNARXModel, data: Dataset, *, weight_decay: float = 1e-4,
     _check_positive_int("max_iter", max_iter)
     if not lambda0 > 0:
         raise IdentificationError(f"lambda0 must be > 0, got {lambda0!r}")
-    phi_n, target_n = normalised_problem(model, data)
-    n = target_n.size
+    problem = PredictionProblem.of(model, data, horizon)
+    n = problem.origins * problem.horizon
     start = time.perf_counter()
     theta, lam = model.theta, float(lambda0)
-    pi = criterion(model, phi_n, target_n, weight_decay)
+    pi = problem.criterion(model, weight_decay)
     pis, lams = [pi], [np.nan]
     stop, need_jacobian, pi_change = "max_iter", True, np.inf
     with progress_bar(total=max_iter, enabled=progress, desc="LM", unit="it") as bar:
         while len(pis) <= max_iter:
             if need_jacobian:
-                jac = weight_jacobian(model, phi_n)
-                g = jac.T @ residuals(model, phi_n, target_n) - weight_decay * theta
+                jac = problem.jacobian(model)
+                g = jac.T @ problem.residuals(model) - weight_decay * theta
                 hessian = jac.T @ jac
             h = np.linalg.solve(hessian + (weight_decay + lam) * np.eye(theta.size), g)
             trial = model.with_theta(theta + h)
-            pi_new = criterion(trial, phi_n, target_n, weight_decay)
+            pi_new = problem.criterion(trial, weight_decay)
             ratio = 2 * n * (pi - pi_new) / (h @ g + lam * h @ h)
             need_jacobian = pi_new < pi
             if need_jacobian:

@@ -73,6 +73,26 @@ def k_step(model: NNARXModel, data: Dataset, k: int) -> np.ndarray:
 
     All prediction origins are iterated together (``k`` vectorised passes).
     """
+    pred, start = _predictions(model, data, k)
+    target = np.arange(start, len(data))
+    origin = np.maximum(target - int(k) + 1, start)
+    return pred[origin - start, target - origin]
+
+
+def block_prediction(model: NNARXModel, data: Dataset, k: int) -> np.ndarray:
+    """Free runs of ``k`` samples restarted from the measured outputs every ``k`` samples
+    (SysIdentPy's ``predict(steps_ahead=k)``): sample ``t`` is predicted ``1 + (t - t0) mod
+    k`` steps ahead, so its error averages horizons 1..k. Aligned with
+    ``data.y[max_lag:]``."""
+    pred, start = _predictions(model, data, k)
+    target = np.arange(start, len(data))
+    origin = start + (target - start) // int(k) * int(k)
+    return pred[origin - start, target - origin]
+
+
+def _predictions(model: NNARXModel, data: Dataset, k: int) -> tuple[np.ndarray, int]:
+    """``pred[o - start, i]``: ``yhat(o + i)`` from the measured outputs before ``o``, for
+    every origin ``o >= start = max_lag`` and ``i < k``; and ``start``."""
     if int(k) != k or k < 1:
         raise IdentificationError(f"prediction horizon k must be an integer >= 1, got {k!r}")
     _targets(model, data)
@@ -86,9 +106,7 @@ def k_step(model: NNARXModel, data: Dataset, k: int) -> np.ndarray:
         ys = [pred[:, i - lag] if lag <= i else data.y[t - lag] for lag in range(1, lags.n + 1)]
         us = [u[t - lags.d - j] for j in range(lags.m)]
         pred[:, i] = model.predict(np.stack(ys + us, axis=1))
-    target = origins
-    origin = np.maximum(target - k + 1, start)
-    return pred[origin - start, target - origin]
+    return pred, start
 
 
 def simulate(model: NNARXModel, data: Dataset) -> np.ndarray:

@@ -16,6 +16,7 @@ from plantlab.identification.structure import (
     plot_sweep,
 )
 from plantlab.identification.training import (
+    PredictionProblem,
     criterion,
     fit_nnarx,
     marquardt_lambda,
@@ -25,6 +26,7 @@ from plantlab.identification.training import (
     weight_jacobian,
 )
 from plantlab.identification.validation import (
+    block_prediction,
     correlation,
     correlation_tests,
     k_step,
@@ -167,6 +169,56 @@ def test_k_step_recursion(data: Dataset, fitted) -> None:
     for s in range(t - k + 1, t + 1):
         y[s] = model.predict(np.array([y[s - 1], y[s - 2], data.u[s - 1], data.u[s - 2]]))
     assert k_step(model, data, k)[t - LAGS.max_lag] == pytest.approx(y[t], abs=1e-12)
+
+
+def test_multi_step_problem_matches_k_step_and_finite_differences(data: Dataset, fitted):
+    """The horizon-k residuals are the recursive predictions of validation.k_step (the
+    same origins), their Jacobian matches central differences (1e-7 relative; measured
+    1e-10), and horizon 1 is NNSYSID's one-step problem."""
+    model, k = fitted.model, 4
+    problem = PredictionProblem.of(model, data, k)
+    e = problem.residuals(model).reshape(problem.origins, k)
+    sc = model.scaling
+    predicted_last = data.y[LAGS.max_lag + k - 1:] - sc.y_std * e[:, -1]
+    np.testing.assert_allclose(predicted_last, k_step(model, data, k)[k - 1:], atol=1e-12)
+    jac, theta, eps = problem.jacobian(model), model.theta, 1e-6
+    for j in range(0, theta.size, 7):
+        step = eps * np.eye(theta.size)[j]
+        fd = -(problem.residuals(model.with_theta(theta + step))
+               - problem.residuals(model.with_theta(theta - step))) / (2 * eps)
+        np.testing.assert_allclose(jac[:, j], fd, atol=1e-7 * np.abs(jac).max())
+    one = PredictionProblem.of(model, data, 1)
+    phi_n, target_n = normalised_problem(model, data)
+    np.testing.assert_array_equal(one.jacobian(model), weight_jacobian(model, phi_n))
+    assert one.criterion(model, 1e-4) == criterion(model, phi_n, target_n, 1e-4)
+
+
+def test_multi_step_training_lowers_the_multi_step_criterion(data: Dataset, fitted):
+    """LM on the horizon-5 residuals from the one-step fit: its own criterion falls and
+    the 5-step error on the training data with it."""
+    model = fitted.model
+    refined = train_lm(model, data, horizon=5, max_iter=30)
+    problem = PredictionProblem.of(model, data, 5)
+    assert problem.criterion(refined.model, 1e-4) < problem.criterion(model, 1e-4)
+    target = data.y[LAGS.max_lag:]
+    assert nrmse(target, k_step(refined.model, data, 5)) <= nrmse(target, k_step(model, data, 5))
+    with pytest.raises(IdentificationError, match="horizon"):
+        train_lm(model, data, horizon=0)
+
+
+def test_block_prediction_restarts_every_k_samples(data: Dataset, fitted) -> None:
+    """SysIdentPy's n-step-ahead definition: a block's first sample is the one-step
+    prediction, its k-th the k-step one, and the whole first block is the free run."""
+    model, k, start = fitted.model, 5, LAGS.max_lag
+    block, one, kth = block_prediction(model, data, k), one_step(model, data), \
+        k_step(model, data, k)
+    firsts = np.arange(0, len(block), k)
+    np.testing.assert_array_equal(block[firsts], one[firsts])
+    lasts = firsts[:-1] + k - 1
+    np.testing.assert_allclose(block[lasts], kth[lasts], atol=1e-12)
+    short = Dataset(data.u[:start + k], data.y[:start + k], data.dt, data.metadata)
+    np.testing.assert_allclose(block[:k], simulate(model, short), atol=1e-12)
+    np.testing.assert_array_equal(block_prediction(model, data, 1), one)
 
 
 def test_simulate_reproduces_noise_free_truth() -> None:
