@@ -115,3 +115,17 @@ def test_identify_greybox_command_writes_results_and_validates(tmp_path, capsys)
     assert main(["identify", "cartpole", "--greybox", "cart_mass", "--rig", "pole_mass=1",
                  "--out", str(bad)]) != 0
     assert not bad.exists()
+
+
+def test_greybox_nngpc_quick_run(tmp_path):
+    """The experiment on its rig (quick: 600 samples): the grey box finds the rig within
+    its intervals, and the NNARX trained on the corrected simulation predicts the rig 10
+    steps ahead as well as one trained on the rig's own data (within 2 %) and better than
+    the nominal one (measured: 0.076, 0.076, 0.140)."""
+    out = tmp_path / "gbn"
+    assert main(["run", "greybox-nngpc", "--quick", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())["metrics"]
+    assert all(r["within_interval"] == "True" for r in metrics["greybox"])
+    score = {k: m["k_step_nrmse_on_rig"] for k, m in metrics["models"].items()}
+    assert score["corrected"] <= 1.02 * score["rig"] < 0.7 * score["nominal"]
+    assert (out / "closed_loop.png").stat().st_size > 0
