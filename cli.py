@@ -165,8 +165,12 @@ def _identify_greybox(args: argparse.Namespace) -> None:
             rig = {k: float(v) for k, v in (item.split("=") for item in args.rig.split(","))}
         except ValueError as exc:
             raise UsageError(f"--rig: NAME=VALUE,... ({exc})") from exc
+    try:
+        delays = tuple(int(d) for d in args.delays.split(","))
+    except ValueError as exc:
+        raise UsageError(f"--delays: whole samples, e.g. 0,1,2 ({exc})") from exc
     with staged_output(args.out) as tmp:
-        metrics = identify(args.plant, tmp, names, rig, seed=args.seed)
+        metrics = identify(args.plant, tmp, names, rig, seed=args.seed, delays=delays)
     print(json.dumps({"parameters": metrics["parameters"],
                       "validation_nrmse": metrics["validation_nrmse"]}, indent=2))
     print(f"wrote {args.out}: greybox.json, greybox.png")
@@ -317,7 +321,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="instead: fit these physical parameters of the plant's MJCF model to "
                         "a rig's runs with mujoco.sysid (docs/identification.md)")
     p.add_argument("--rig", metavar="PARAM=VALUE,...",
-                   help="with --greybox: the rig's true values (default: seeded, secret)")
+                   help="with --greybox: the rig's true values (default: seeded, secret); "
+                        "delay=K: its measurements K samples late")
+    p.add_argument("--delays", default="0",
+                   help="with --greybox: candidate measurement delays (samples), e.g. 0,1,2")
     p.add_argument("--seed", type=int, default=0, help="excitation and training seed")
     p.add_argument("--out", required=True, help="output folder")
 

@@ -95,7 +95,8 @@ class Segment:
 class GreyBoxResult:
     """Estimates with 95 % confidence half-widths (``interval``: per channel and segment
     noise, :func:`robust_interval`; ``pooled_interval``: ``mujoco.sysid``'s), the start
-    values and the normalised residual's RMS."""
+    values, the normalised residual's RMS, and the measurement delay (samples) chosen
+    among the candidates with each candidate's residual RMS."""
 
     plant: str
     names: tuple[str, ...]
@@ -104,6 +105,8 @@ class GreyBoxResult:
     interval: np.ndarray
     pooled_interval: np.ndarray
     residual_rms: float
+    delay: int = 0
+    delay_residual_rms: dict[int, float] = dataclasses.field(default_factory=dict)
 
     def table(self, truth: dict[str, float] | None = None) -> list[dict[str, float | str]]:
         """One row per parameter (``truth``: the rig's values, where known)."""
@@ -122,9 +125,11 @@ class GreyBoxResult:
 
 
 def record(rig: Plant, segments: int, duration: float, setup: GreyBoxSetup,
-           noise: float | Sequence[float] = 0.0, seed: int = 0) -> list[Segment]:
+           noise: float | Sequence[float] = 0.0, seed: int = 0,
+           delay: int = 0) -> list[Segment]:
     """``segments`` runs of ``duration`` s of ``rig`` under the setup's excitation, its
-    declared states measured with Gaussian noise of std ``noise`` (per state).
+    declared states measured with Gaussian noise of std ``noise`` (per state) and
+    ``delay`` samples late (the rig at rest at its start before that).
 
     Raises
     ------
@@ -134,6 +139,8 @@ def record(rig: Plant, segments: int, duration: float, setup: GreyBoxSetup,
     samples = int(round(duration / rig.dt))
     if segments < 1 or samples < 2:
         raise IdentificationError("grey-box data needs >= 1 segment of >= 2 samples")
+    if int(delay) != delay or not 0 <= delay < samples:
+        raise IdentificationError(f"delay: whole samples in [0, {samples}), got {delay!r}")
     try:
         std = np.broadcast_to(np.asarray(noise, float), (rig.nx,))
     except ValueError as exc:
@@ -148,6 +155,7 @@ def record(rig: Plant, segments: int, duration: float, setup: GreyBoxSetup,
             aprbs(samples, rig.dt, lo[j], hi[j], *setup.hold, seed=seed * 1000 + k * rig.nu + j)
             for j in range(rig.nu)])
         states = replay(rig, Segment(rig.dt, rig.substeps, x0, inputs, np.empty(0)))
+        states = states[np.maximum(np.arange(len(states)) - int(delay), 0)]
         out.append(Segment(rig.dt, rig.substeps, x0, inputs,
                            states + std * rng.standard_normal(states.shape)))
     return out
@@ -155,7 +163,7 @@ def record(rig: Plant, segments: int, duration: float, setup: GreyBoxSetup,
 
 def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = None,
         start: dict[str, float] | None = None, bounds: tuple[float, float] = (0.2, 5.0),
-        max_iterations: int = 100) -> GreyBoxResult:
+        max_iterations: int = 100, delays: Sequence[int] = (0,)) -> GreyBoxResult:
     """Fit ``parameters`` of ``plant``'s model to ``data`` with ``mujoco.sysid``.
 
     A plant whose states are all MuJoCo's is replayed by the toolbox itself
@@ -179,6 +187,11 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
         ``[0, bounds[1]]`` in its own units.
     max_iterations : int
         Levenberg-Marquardt iterations.
+    delays : sequence of int
+        Candidate measurement delays (whole samples): the parameters are fitted for each
+        (the measurements shifted back, the last ``delay`` samples of each run unused)
+        and the delay with the smallest residual RMS is kept (a profile over the delay,
+        which a gradient cannot fit).
 
     Raises
     ------
@@ -210,15 +223,25 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
 
     start_vector = params.as_vector().copy()
     run = _plant_replay if cls.python_dynamics else _sysid_replay
-    x, jac, residual, channels = run(make, data, params, max_iterations)
     # intervals in units of the start values: with the Jacobian's columns in SI (a valve
     # area of 2e-7 m^2/V beside a friction of 1e2 N s/m) J'J's eigenvalues span 1e18 and
     # calculate_intervals calls the smaller directions unidentifiable
     scale = np.where(start_vector > 0, start_vector, params.get_bounds()[1])
-    _, pooled = sysid.calculate_intervals([residual], jac * scale)
-    return GreyBoxResult(plant, names, start_vector, x,
-                         scale * robust_interval(residual, jac * scale, len(data), channels),
-                         scale * np.asarray(pooled), float(np.sqrt(np.mean(residual**2))))
+    results = {}
+    for delay in delays:
+        if int(delay) != delay or not 0 <= delay < len(data[0].inputs):
+            raise IdentificationError(f"delays: whole samples within a run, got {delay!r}")
+        shifted = [dataclasses.replace(seg, inputs=seg.inputs[:len(seg.inputs) - delay],
+                                       states=seg.states[delay:]) for seg in data]
+        x, jac, residual, channels = run(make, shifted, params.copy(), max_iterations)
+        _, pooled = sysid.calculate_intervals([residual], jac * scale)
+        results[int(delay)] = GreyBoxResult(
+            plant, names, start_vector, x,
+            scale * robust_interval(residual, jac * scale, len(data), channels),
+            scale * np.asarray(pooled), float(np.sqrt(np.mean(residual**2))), int(delay))
+    best = min(results.values(), key=lambda r: r.residual_rms)
+    return dataclasses.replace(best, delay_residual_rms={d: r.residual_rms
+                                                         for d, r in results.items()})
 
 
 def _sysid_replay(make: Callable[[np.ndarray], Plant], data: Sequence[Segment], params: Any,

@@ -40,8 +40,12 @@ def secret_rig(plant: str, parameters: Sequence[str], seed: int) -> dict[str, fl
 
 def identify(plant: str, out: Path, parameters: Sequence[str] | None = None,
              rig: dict[str, float] | None = None, segments: int | None = None,
-             duration: float | None = None, noise: Any = None, seed: int = 0) -> dict[str, Any]:
+             duration: float | None = None, noise: Any = None, seed: int = 0,
+             delays: Sequence[int] = (0,)) -> dict[str, Any]:
     """Record the rig, fit, validate on fresh runs (seed + 1), write the results.
+
+    ``rig`` may hold ``delay``, the rig's measurement delay in samples (default 0);
+    ``delays`` are the candidates the fit chooses from.
 
     Returns the metrics written to ``out / "greybox.json"``.
 
@@ -55,7 +59,8 @@ def identify(plant: str, out: Path, parameters: Sequence[str] | None = None,
         raise IdentificationError(f"{plant}: no default grey-box problem (plants with one: "
                                   f"{', '.join(greybox.SETUPS)})")
     names = tuple(parameters or setup.parameters)
-    truth = rig if rig is not None else secret_rig(plant, names, seed)
+    truth = dict(rig) if rig is not None else secret_rig(plant, names, seed)
+    delay = truth.pop("delay", 0)
     extra = sorted(set(truth) - set(names))
     if extra:
         raise IdentificationError(f"rig values for parameters not fitted: {', '.join(extra)}")
@@ -65,9 +70,10 @@ def identify(plant: str, out: Path, parameters: Sequence[str] | None = None,
     noise = NOISE.get(plant, 0.0) if noise is None else noise
     cls = plant_class(plant)
     rig_plant = cls(**truth)
-    train = greybox.record(rig_plant, segments, duration, setup, noise=noise, seed=seed)
+    train = greybox.record(rig_plant, segments, duration, setup, noise=noise, seed=seed,
+                           delay=delay)
     fresh = greybox.record(rig_plant, segments, duration, setup, noise=noise, seed=seed + 1)
-    result = greybox.fit(plant, train, names)
+    result = greybox.fit(plant, train, names, delays=delays)
     fitted = cls(**dict(zip(names, map(float, result.estimate), strict=True)))
     nominal = cls()
     measured = np.vstack([seg.states for seg in fresh])
@@ -81,6 +87,8 @@ def identify(plant: str, out: Path, parameters: Sequence[str] | None = None,
         "noise_std": np.broadcast_to(np.asarray(noise, float), (rig_plant.nx,)).tolist(),
         "setup": dataclasses.asdict(setup), "parameters": result.table(truth),
         "residual_rms": result.residual_rms, "validation_nrmse": validation,
+        "delay_samples": {"rig": delay, "estimate": result.delay,
+                          "residual_rms_per_candidate": result.delay_residual_rms},
         "versions": package_versions(),
     }
     write_json(out / "greybox.json", metrics)

@@ -81,6 +81,21 @@ def test_pneumatic_load_friction_and_valve_gain_are_recovered(noise, seed):
         assert np.all(np.abs(result.estimate - truth) <= 1e-2 * truth)
 
 
+def test_a_measurement_delay_is_found_by_its_profile():
+    """Measurements 3 samples late: of the candidates 0-5 the fit keeps 3, its residual
+    RMS 14x below the next best (measured), and the parameters stay within their
+    intervals."""
+    rig = plants.make("cartpole", **TRUTH)
+    data = greybox.record(rig, 6, 2.0, greybox.SETUPS["cartpole"], noise=1e-3, seed=1,
+                          delay=3)
+    result = greybox.fit("cartpole", data, delays=range(6),
+                         start={"cart_damping": 0.3, "pole_damping": 0.02})
+    assert result.delay == 3
+    others = [v for d, v in result.delay_residual_rms.items() if d != 3]
+    assert min(others) > 5 * result.delay_residual_rms[3]
+    assert all(r["within_interval"] == "True" for r in result.table(TRUTH))
+
+
 def test_bad_requests_are_refused():
     data = rig_data(0.0, 0)[:1]
     with pytest.raises(IdentificationError, match="unknown parameter"):
@@ -92,6 +107,11 @@ def test_bad_requests_are_refused():
         greybox.fit("omni", data)
     with pytest.raises(IdentificationError, match="at least one segment"):
         greybox.fit("cartpole", [])
+    with pytest.raises(IdentificationError, match="delay"):
+        greybox.record(plants.make("cartpole"), 1, 1.0, greybox.SETUPS["cartpole"],
+                       delay=-1)
+    with pytest.raises(IdentificationError, match="delays"):
+        greybox.fit("cartpole", data, delays=[0.5])
     with pytest.raises(IdentificationError, match=">= 2 samples"):
         greybox.record(plants.make("cartpole"), 1, 0.0, greybox.SETUPS["cartpole"])
 
