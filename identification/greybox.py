@@ -13,8 +13,9 @@ plant has a default parameter set and excitation.
 Data: ``segments`` short open-loop runs of a "rig" (the plant with secretly changed
 parameters), each from a known initial state (a rig is homed before a run: the default
 setups start at rest at a random configuration), under a seeded random input (levels held
-for random times within a share of the input limits) at the plant's sample time; ``qpos``
-and ``qvel`` are measured at every sample with the rig's measurement noise. The known
+for random times within a share of the input limits) at the plant's sample time; the
+declared state is measured at every sample with Gaussian noise (and, optionally, a delay
+of whole samples). The known
 start matters: a noisy measured start biases every estimate beyond its interval (the
 intervals assume noise on the measurements only). Short segments keep a model whose
 parameters are still wrong close to the data the residual compares it with.
@@ -226,7 +227,7 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
     # intervals in units of the start values: with the Jacobian's columns in SI (a valve
     # area of 2e-7 m^2/V beside a friction of 1e2 N s/m) J'J's eigenvalues span 1e18 and
     # calculate_intervals calls the smaller directions unidentifiable
-    scale = np.where(start_vector > 0, start_vector, params.get_bounds()[1])
+    scale = _unit_scale(params)
     results = {}
     for delay in delays:
         if int(delay) != delay or not 0 <= delay < len(data[0].inputs):
@@ -307,7 +308,7 @@ def _plant_replay(make: Callable[[np.ndarray], Plant], data: Sequence[Segment], 
 
     # the optimiser and its finite differences work on z = x / scale (all near 1)
     low, high = params.get_bounds()
-    scale = np.where(params.as_vector() > 0, params.as_vector(), high)
+    scale = _unit_scale(params)
 
     def residual(z: np.ndarray) -> np.ndarray:
         return np.column_stack([residual_at(column * scale) for column in z.T])
@@ -320,6 +321,12 @@ def _plant_replay(make: Callable[[np.ndarray], Plant], data: Sequence[Segment], 
     jac = minimize.jacobian_fd(residual, z[:, None], r[:, None], np.finfo(float).eps ** 0.5,
                                0, [(low / scale)[:, None], (high / scale)[:, None]])[0]
     return z * scale, np.asarray(jac, float) / scale, r, data[0].states.shape[1]
+
+
+def _unit_scale(params: Any) -> np.ndarray:
+    """Each parameter's unit: its start value, or its upper bound where it starts at 0."""
+    start = params.as_vector()
+    return np.where(start > 0, start, params.get_bounds()[1])
 
 
 def replay(plant: Plant, segment: Segment) -> np.ndarray:

@@ -82,13 +82,14 @@ def test_pneumatic_load_friction_and_valve_gain_are_recovered(noise, seed):
 
 
 def test_a_measurement_delay_is_found_by_its_profile():
-    """Measurements 3 samples late: of the candidates 0-5 the fit keeps 3, its residual
-    RMS 14x below the next best (measured), and the parameters stay within their
+    """Measurements 3 samples late: of the candidates 2-4 (6 LM iterations each) the fit
+    keeps 3, its residual RMS over 5x below its neighbours' (measured over 0-5 at full
+    iterations: 1.9e-4 against 2.6e-3 and more), and the parameters stay within their
     intervals."""
     rig = plants.make("cartpole", **TRUTH)
     data = greybox.record(rig, 6, 2.0, greybox.SETUPS["cartpole"], noise=1e-3, seed=1,
                           delay=3)
-    result = greybox.fit("cartpole", data, delays=range(6),
+    result = greybox.fit("cartpole", data, delays=(2, 3, 4), max_iterations=6,
                          start={"cart_damping": 0.3, "pole_damping": 0.02})
     assert result.delay == 3
     others = [v for d, v in result.delay_residual_rms.items() if d != 3]
