@@ -34,6 +34,7 @@ Adam 1000) and times one repeat.
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -97,8 +98,11 @@ def _best_run(train: Any, model: NNARXModel, data: Dataset, repeats: int) -> Tra
     return min((train(model, data) for _ in range(repeats)), key=lambda r: r.seconds)
 
 
-def run(quick: bool = False, data: Dataset | None = None, seed: int = 0) -> list[dict[str, Any]]:
-    """Bench rows (module docstring)."""
+def run(quick: bool = False, data: Dataset | None = None, seed: int = 0
+        ) -> list[dict[str, Any]]:
+    """Bench rows (module docstring); the SysIdentPy rows on the default (collected
+    pneumatic) data only, whose validation set is a second collection."""
+    peers = data is None
     data = data or pneumatic_data(seed=seed)
     model = NNARXModel.initial(LAGS, HIDDEN, Scaling.fit(data.y, data.u), seed,
                                {"plant": data.metadata.get("plant"), "dt": data.dt})
@@ -112,9 +116,13 @@ def run(quick: bool = False, data: Dataset | None = None, seed: int = 0) -> list
         rows += [row("nnarx121/train_seconds", ours.seconds, "s", peer, result.seconds),
                  row("nnarx121/criterion", ours.criterion, "PI", peer, result.criterion),
                  row("nnarx121/iterations", ours.iterations, "it", peer, result.iterations)]
-    if data.metadata.get("plant") == "pneumatic":
-        validation = pneumatic_data(len(data), seed=seed + 1)
-        rows += peer_rows(peer_scores(data, validation, quick, seed))
+    if peers:
+        try:
+            scores = peer_scores(data, pneumatic_data(len(data), seed=seed + 1), quick, seed)
+        except ImportError as exc:  # sysidentpy is in the dev extra only
+            print(f"bench identification: no SysIdentPy comparison ({exc})", file=sys.stderr)
+        else:
+            rows += peer_rows(scores)
     return rows
 
 
@@ -133,9 +141,10 @@ def sysidentpy_k_step(model: Any, x: np.ndarray, y: np.ndarray, k: int) -> np.nd
 
 
 def _scores(y: np.ndarray, one: np.ndarray, kth: np.ndarray, block: np.ndarray,
-            seconds: float) -> dict[str, float]:
-    valid = ~np.isnan(kth)
-    return {"one_step_nrmse": nrmse(y, one), "k_step_nrmse": nrmse(y[valid], kth[valid]),
+            seconds: float, k: int) -> dict[str, float]:
+    """NRMSEs on the same samples for every model (the pure ``k``-step error from the
+    ``k``-th target on, where every model has a full-horizon prediction)."""
+    return {"one_step_nrmse": nrmse(y, one), "k_step_nrmse": nrmse(y[k - 1:], kth[k - 1:]),
             "block_nrmse": nrmse(y, block), "train_seconds": seconds}
 
 
@@ -160,7 +169,7 @@ def peer_scores(train: Dataset, validation: Dataset, quick: bool = False, seed: 
     scores = {"ours (LM)": _scores(target, one_step(ours, validation),
                                    k_step(ours, validation, k),
                                    block_prediction(ours, validation, k),
-                                   time.perf_counter() - start)}
+                                   time.perf_counter() - start, k)}
     torch.manual_seed(seed)
     peers = {
         "SysIdentPy FROLS": FROLS(order_selection=True, n_info_values=15, ylag=4, xlag=4,
@@ -178,7 +187,8 @@ def peer_scores(train: Dataset, validation: Dataset, quick: bool = False, seed: 
         lag = peer.max_lag
         scores[name] = _scores(target, peer.predict(X=xv, y=yv, steps_ahead=1)[lag:, 0],
                                sysidentpy_k_step(peer, xv, yv, k),
-                               peer.predict(X=xv, y=yv, steps_ahead=k)[lag:, 0], seconds)
+                               peer.predict(X=xv, y=yv, steps_ahead=k)[lag:, 0], seconds,
+                               k)
     return scores
 
 
@@ -197,12 +207,11 @@ def main(argv: list[str] | None = None) -> None:
     source.add_argument("--synthetic", action="store_true",
                         help="Narendra's system instead of the pneumatic plant")
     args = parser.parse_args(argv)
+    data = None
     if args.data:
         data = Dataset.load(args.data)
     elif args.synthetic:
         data = synthetic_data()
-    else:
-        data = pneumatic_data()
     emit(run(args.quick, data), args.json)
 
 

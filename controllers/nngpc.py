@@ -237,7 +237,10 @@ class GPCCriterion:
         """:func:`controllers.optim.minimize_bfgs` of the loaded criterion from ``x0``,
         compiled with the criterion (:func:`plantlab.controllers.nngpc_kernel.solve`; the
         same iterates, counts and statuses)."""
-        return compiled_solve(self._compiled, x0, constraints, inverse_hessian, **options)
+        try:
+            return compiled_solve(self._compiled, x0, constraints, inverse_hessian, **options)
+        except (TypeError, ValueError) as exc:
+            raise ControllerError(f"GPCCriterion.minimize: {exc}") from exc
 
     def reference_value_and_grad(self, u: np.ndarray) -> tuple[float, np.ndarray]:
         """``J(U)`` and ``dJ/dU`` in numpy (the recursion of the module docstring): the

@@ -311,17 +311,27 @@ def solve(args: tuple, x0: np.ndarray, constraints: LinearConstraints | None = N
           inverse_hessian: np.ndarray | None = None, **options: float) -> OptimResult:
     """:func:`controllers.optim.minimize_bfgs` on the criterion ``args`` (see
     :func:`minimize`), compiled; same arguments (``options``: its keyword settings)."""
+    unknown = sorted(set(options) - set(BFGS_DEFAULTS))
+    if unknown:
+        raise TypeError(f"solve: unexpected option(s) {', '.join(unknown)}")
     settings = {**BFGS_DEFAULTS, **options}
+    n = int(args[3][5])  # sizes: [n, m, d, N1, N2, Nu]
     x0 = np.array(x0, dtype=float)
-    n = x0.size
+    if x0.shape != (n,):
+        raise ValueError(f"solve: x0 must have shape ({n},), got {x0.shape}")
     if constraints is None:
         a, b = np.zeros((0, n)), np.zeros(0)
     else:
+        a, b = np.ascontiguousarray(constraints.a, float), np.asarray(constraints.b, float)
+        if a.ndim != 2 or a.shape[1] != n or b.shape != (a.shape[0],):
+            raise ValueError(f"solve: constraints must be (k, {n}) and (k,), got {a.shape} "
+                             f"and {b.shape}")
         if constraints.violation(x0) > 1e-9:
             raise ValueError("minimize_bfgs: x0 violates the constraints")
-        a, b = np.ascontiguousarray(constraints.a, float), np.asarray(constraints.b, float)
     warm = inverse_hessian is not None
     h0 = np.array(inverse_hessian, dtype=float) if warm else np.zeros((n, n))
+    if h0.shape != (n, n):
+        raise ValueError(f"solve: inverse_hessian must have shape ({n}, {n}), got {h0.shape}")
     x, value, grad, iterations, evaluations, status, active, h = minimize(
         args, x0, a, b, h0, warm, float(settings["step_tol"]), float(settings["grad_tol"]),
         int(settings["max_iterations"]), int(settings["max_evaluations"]),

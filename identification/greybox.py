@@ -190,9 +190,9 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
         Levenberg-Marquardt iterations.
     delays : sequence of int
         Candidate measurement delays (whole samples): the parameters are fitted for each
-        (the measurements shifted back, the last ``delay`` samples of each run unused)
-        and the delay with the smallest residual RMS is kept (a profile over the delay,
-        which a gradient cannot fit).
+        (the measurements shifted back; every candidate on the same samples, the last
+        ``max(delays)`` of each run unused) and the delay with the smallest residual RMS
+        is kept (a profile over the delay, which a gradient cannot fit).
 
     Raises
     ------
@@ -211,6 +211,21 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
                                   f"known: {', '.join(sorted(fields))}")
     if not data:
         raise IdentificationError("grey-box fit needs at least one segment")
+    first_run = data[0]
+    if any((seg.dt, seg.substeps, seg.inputs.shape, seg.states.shape) != (
+            first_run.dt, first_run.substeps, first_run.inputs.shape, first_run.states.shape)
+           for seg in data):
+        raise IdentificationError("grey-box segments must share dt, substeps and length")
+    candidates = list(delays)
+    if (not candidates or any(int(d) != d for d in candidates)
+            or len(set(candidates)) != len(candidates) or min(candidates) < 0
+            or max(candidates) >= len(first_run.inputs) - 1):
+        raise IdentificationError(f"delays: distinct whole samples in [0, "
+                                  f"{len(first_run.inputs) - 1}), got {candidates!r}")
+    delays = [int(d) for d in candidates]
+    extra = sorted(set(start or {}) - set(names))
+    if extra:
+        raise IdentificationError(f"start values for parameters not fitted: {', '.join(extra)}")
     first = {**{n: float(getattr(nominal, n)) for n in names}, **(start or {})}
     params = sysid.ParameterDict()
     for name in names:
@@ -229,11 +244,14 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
     # calculate_intervals calls the smaller directions unidentifiable
     scale = _unit_scale(params)
     results = {}
+    longest = max(delays)
     for delay in delays:
-        if int(delay) != delay or not 0 <= delay < len(data[0].inputs):
-            raise IdentificationError(f"delays: whole samples within a run, got {delay!r}")
-        shifted = [dataclasses.replace(seg, inputs=seg.inputs[:len(seg.inputs) - delay],
-                                       states=seg.states[delay:]) for seg in data]
+        # every candidate on the same number of samples (the last max(delays) unused), so
+        # that the (normalised) residuals compare
+        kept = len(first_run.inputs) - longest
+        shifted = [dataclasses.replace(seg, inputs=seg.inputs[:kept],
+                                       states=seg.states[delay:delay + kept + 1])
+                   for seg in data]
         x, jac, residual, channels = run(make, shifted, params.copy(), max_iterations)
         _, pooled = sysid.calculate_intervals([residual], jac * scale)
         results[int(delay)] = GreyBoxResult(
@@ -348,7 +366,8 @@ def robust_interval(residual: np.ndarray, jac: np.ndarray, segments: int, channe
     ``mujoco.sysid`` divides each channel of each segment by its measured signal's norm,
     so channels carry different noise after normalisation; its
     :func:`~mujoco.sysid.calculate_intervals` pools one variance over all of them, which
-    gave intervals about 2x too narrow on the cart-pole (11 of 16 truths inside at 95 %).
+    gave narrower intervals than the data support (cart-pole, seeds 0-9: 35 of 40 truths
+    inside at 95 %, against 38 of 40 here).
     The residual is ordered segment, time, channel (``mujoco.sysid``'s layout).
     """
     r = residual.reshape(segments, -1, channels)

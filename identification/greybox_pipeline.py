@@ -59,8 +59,9 @@ def identify(plant: str, out: Path, parameters: Sequence[str] | None = None,
         raise IdentificationError(f"{plant}: no default grey-box problem (plants with one: "
                                   f"{', '.join(greybox.SETUPS)})")
     names = tuple(parameters or setup.parameters)
-    truth = dict(rig) if rig is not None else secret_rig(plant, names, seed)
+    truth = dict(rig or {})
     delay = truth.pop("delay", 0)
+    truth = truth or secret_rig(plant, names, seed)
     extra = sorted(set(truth) - set(names))
     if extra:
         raise IdentificationError(f"rig values for parameters not fitted: {', '.join(extra)}")
@@ -72,13 +73,22 @@ def identify(plant: str, out: Path, parameters: Sequence[str] | None = None,
     rig_plant = cls(**truth)
     train = greybox.record(rig_plant, segments, duration, setup, noise=noise, seed=seed,
                            delay=delay)
-    fresh = greybox.record(rig_plant, segments, duration, setup, noise=noise, seed=seed + 1)
+    fresh = greybox.record(rig_plant, segments, duration, setup, noise=noise, seed=seed + 1,
+                           delay=delay)
     result = greybox.fit(plant, train, names, delays=delays)
     fitted = cls(**dict(zip(names, map(float, result.estimate), strict=True)))
     nominal = cls()
     measured = np.vstack([seg.states for seg in fresh])
-    predictions = {label: np.vstack([greybox.replay(model, seg) for seg in fresh])
-                   for label, model in (("nominal", nominal), ("identified", fitted))}
+
+    def delayed(model: Any, seg: greybox.Segment, lag: int) -> np.ndarray:
+        states = greybox.replay(model, seg)
+        return states[np.maximum(np.arange(len(states)) - lag, 0)]
+
+    # each model as it would read the rig's sensors: the nominal one with no delay, the
+    # identified one with the delay it found
+    models = (("nominal", nominal, 0), ("identified", fitted, result.delay))
+    predictions = {label: np.vstack([delayed(model, seg, lag) for seg in fresh])
+                   for label, model, lag in models}
     validation = {label: {name: nrmse(measured[:, i], pred[:, i])
                           for i, name in enumerate(cls.state_signal.names)}
                   for label, pred in predictions.items()}
@@ -93,8 +103,8 @@ def identify(plant: str, out: Path, parameters: Sequence[str] | None = None,
     }
     write_json(out / "greybox.json", metrics)
     plot_validation(cls.state_signal.names, fresh[0], dt=fresh[0].dt,
-                    predictions={k: greybox.replay(m, fresh[0]) for k, m in
-                                 (("nominal", nominal), ("identified", fitted))},
+                    predictions={label: delayed(model, fresh[0], lag)
+                                 for label, model, lag in models},
                     path=out / "greybox.png")
     return metrics
 

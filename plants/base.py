@@ -571,10 +571,9 @@ class Plant(SampledPlant):
         if found:
             self._clear_instability()
             return f"MuJoCo: {'; '.join(found)}; it reset the simulation"
-        # MuJoCo checks qpos, qvel (before) and qacc (after its forward pass) for NaN, inf
-        # and values over 1e10 before it integrates, so a state that only MuJoCo
-        # integrates is finite when no warning came
-        return super()._divergence() if self.python_dynamics else ""
+        # MuJoCo checks qpos and qvel at the start of a step and qacc before integrating,
+        # not the state the last substep leaves (nor RK4's stages): check that too
+        return super()._divergence()
 
     def _clear_instability(self) -> None:
         """Forget MuJoCo's instability warnings (after reporting them, or after steps
@@ -644,7 +643,8 @@ class Plant(SampledPlant):
 
         ``qfrc_applied`` is the disturbance's generalised force, written in samples where
         the disturbance is nonzero and in the first sample after (zero otherwise, as a
-        reset leaves it).
+        reset leaves it). A force written to ``qfrc_applied`` from outside therefore
+        persists while the disturbance is zero (it used to be overwritten every sample).
         """
         self._hold_disturbance()
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)

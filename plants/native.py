@@ -7,9 +7,10 @@ of the library the ``mujoco`` package ships (the one its bindings use) on the mo
 data's addresses (``MjModel._address``, ``MjData._address``). Results are bit-identical to
 the bindings' ``mujoco.mj_step``.
 
-A MuJoCo fatal error (``mju_error``, e.g. an exhausted arena) inside such a call cannot
-become a Python exception; the plants that use it are small fixed models whose arena
-MuJoCo sizes at compile time.
+A MuJoCo fatal error (``mju_error``, e.g. an exhausted arena) inside such a call would
+end the process, not raise: the handler the bindings install throws through numba's
+frames. The one user, the pneumatic servo, is a single slide joint whose arena MuJoCo
+sizes at compile time (an own ``mjcf_path`` of it should stay that small).
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ import mujoco
 
 
 def _load() -> tuple[ctypes._CFuncPtr | None, str]:
+    if not hasattr(mujoco.MjModel, "_address") or not hasattr(mujoco.MjData, "_address"):
+        return None, "these MuJoCo bindings do not expose model and data addresses"
     folder = Path(mujoco.__file__).parent
     found = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib")) \
         + sorted(folder.glob("mujoco*.dll"))

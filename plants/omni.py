@@ -360,14 +360,20 @@ class OmniRobot(Plant):
         ``ctrlrange`` narrower than the ball clips further (and flags the clipped wheels).
         """
         u = np.asarray(u, dtype=float)
-        if u.ndim == 1:  # one control step: the norm in Python floats (5x faster)
-            norm = math.sqrt(sum(v * v for v in u.tolist()))
-            outside = norm > self.u_norm_max
-            applied = u * (self.u_norm_max / norm) if outside else u
+        # the norm as peak * |u / peak|: no overflow for huge finite inputs
+        if u.ndim == 1:  # one control step: in Python floats (5x faster)
+            values = u.tolist()
+            peak = max(map(abs, values), default=0.0)
+            ratio = math.hypot(*(v / peak for v in values)) if peak > 0 else 0.0
+            outside = peak * ratio > self.u_norm_max
+            applied = (u / peak) * (self.u_norm_max / ratio) if outside else u
         else:
-            norm = np.linalg.norm(u, axis=-1, keepdims=True)
-            outside = norm > self.u_norm_max
-            applied = u * np.where(outside, self.u_norm_max / np.where(outside, norm, 1.0), 1.0)
+            peak = np.abs(u).max(axis=-1, keepdims=True)
+            unit = u / np.where(peak > 0, peak, 1.0)
+            ratio = np.linalg.norm(unit, axis=-1, keepdims=True)
+            outside = peak * ratio > self.u_norm_max
+            applied = np.where(outside, unit * (self.u_norm_max / np.where(outside, ratio, 1.0)),
+                               u)
         clipped = np.minimum(np.maximum(applied, self._limits[0]), self._limits[1])
         return clipped, (clipped != applied) | outside
 

@@ -111,8 +111,14 @@ def test_bad_requests_are_refused():
     with pytest.raises(IdentificationError, match="delay"):
         greybox.record(plants.make("cartpole"), 1, 1.0, greybox.SETUPS["cartpole"],
                        delay=-1)
-    with pytest.raises(IdentificationError, match="delays"):
-        greybox.fit("cartpole", data, delays=[0.5])
+    for delays in ([0.5], [], [1, 1], [-1]):
+        with pytest.raises(IdentificationError, match="delays"):
+            greybox.fit("cartpole", data, delays=delays)
+    with pytest.raises(IdentificationError, match="not fitted"):
+        greybox.fit("cartpole", data, ["cart_mass"], start={"cart_dampin": 0.3})
+    short = greybox.record(plants.make("cartpole"), 1, 1.0, greybox.SETUPS["cartpole"])
+    with pytest.raises(IdentificationError, match="share"):
+        greybox.fit("cartpole", [*data, *short])
     with pytest.raises(IdentificationError, match=">= 2 samples"):
         greybox.record(plants.make("cartpole"), 1, 0.0, greybox.SETUPS["cartpole"])
 

@@ -136,6 +136,22 @@ def test_compiled_solver_equals_minimize_bfgs():
     assert worked >= 10  # constraints did bind
 
 
+def test_compiled_solver_refuses_bad_shapes_and_options():
+    """The compiled solver reads the criterion's Nu from its arguments: a start, B or
+    constraint matrix of another size, or an unknown option, is a clear error (not a read
+    past the gradient's end)."""
+    crit = NNGPC(random_model((4, 4, 1), 0), 0.1, N1=1, N2=10, Nu=3).criterion
+    load_random_problem(crit, np.random.default_rng(0))
+    for bad in (dict(x0=np.zeros(5)), dict(x0=np.zeros(1)),
+                dict(x0=np.zeros(3), inverse_hessian=np.eye(2)),
+                dict(x0=np.zeros(3), constraints=LinearConstraints.box(-np.ones(2),
+                                                                       np.ones(2)))):
+        with pytest.raises(ControllerError, match="shape|must be"):
+            crit.minimize(**bad)
+    with pytest.raises(ControllerError, match="max_iter"):
+        crit.minimize(np.zeros(3), max_iter=5)
+
+
 def rosenbrock(x: np.ndarray) -> tuple[float, np.ndarray]:
     value = 100 * (x[1] - x[0] ** 2) ** 2 + (1 - x[0]) ** 2
     grad = np.array([-400 * x[0] * (x[1] - x[0] ** 2) - 2 * (1 - x[0]),

@@ -70,6 +70,11 @@ def test_overflowing_input_sum_is_not_mistaken_for_nan():
     plant = plants.make("omni")
     y, applied, saturated = plant.step(np.array([1.7e308, 1.7e308, -1.0]))
     assert np.isfinite(applied).all() and saturated.all()
+    # scaled onto the ball |u| = u_norm_max, not to zero (the norm itself overflows)
+    np.testing.assert_allclose(applied, plant.u_norm_max * np.array([1, 1, 0]) / np.sqrt(2),
+                               atol=1e-12)
+    batch, _ = plant.saturate(np.array([[1e200, 0.0, 0.0], [1.0, 2.0, 2.0]]))
+    np.testing.assert_allclose(batch, [[plant.u_norm_max, 0, 0], [1.0, 2.0, 2.0]])
 
 
 def test_disturbance_force_is_released_after_a_pulse():
