@@ -76,6 +76,15 @@ SETUPS: dict[str, GreyBoxSetup] = {
     # from rest at mid-stroke, valve commands of up to 1.5 V held 0.1-0.5 s
     "pneumatic": GreyBoxSetup(("load_mass", "friction", "valve_area_per_volt"),
                               None, (0.0, 0.0, 0.0, 0.0), 0.3, (0.1, 0.5)),
+    # from hover, pitch and roll torques of up to 1 N m held 0.05-0.3 s; not the mass:
+    # with the hover thrust m g the accelerations T / m = g do not depend on it
+    "helicopter": GreyBoxSetup(("pitch_inertia", "roll_inertia"),
+                               None, (0.0,) * 8, 0.2, (0.05, 0.3)),
+    # from rest at the default configuration, torques of up to 5 % of the effort limits
+    # (the omni robot and the Panda have none yet: docs/identification.md)
+    **{robot: GreyBoxSetup(("payload_mass", "joint_damping"), None, (0.0,) * size, 0.05,
+                           (0.05, 0.2))
+       for robot, size in (("ur5", 12), ("double-pendulum", 4), ("so101", 10))},
 }
 
 
@@ -167,11 +176,13 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
         max_iterations: int = 100, delays: Sequence[int] = (0,)) -> GreyBoxResult:
     """Fit ``parameters`` of ``plant``'s model to ``data`` with ``mujoco.sysid``.
 
-    A plant whose states are all MuJoCo's is replayed by the toolbox itself
-    (``mujoco.rollout`` on the candidate model, its residual on ``qpos`` and ``qvel``); a
-    plant with states outside MuJoCo (the pneumatic chambers) is replayed by the plant
-    class (its own substep loop), with the toolbox's normalisation, optimiser
-    (``mujoco.minimize.least_squares``) and intervals on that residual.
+    A plant whose declared state is MuJoCo's ``qpos`` and ``qvel`` is replayed by the
+    toolbox itself (``mujoco.rollout`` on the candidate model, its residual on ``qpos``
+    and ``qvel``); any other (the pneumatic chambers outside MuJoCo, the omni robot's
+    state of 6 of its 86 coordinates, a paper-mode plant, a robot whose payload adds a
+    body) is replayed by the plant class,
+    with the toolbox's normalisation, optimiser (``mujoco.minimize.least_squares``) and
+    intervals on that residual.
 
     Parameters
     ----------
@@ -238,7 +249,11 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
         return cls(dt=dt, substeps=substeps, **dict(zip(names, map(float, x), strict=True)))
 
     start_vector = params.as_vector().copy()
-    run = _plant_replay if cls.python_dynamics else _sysid_replay
+    reference = make(start_vector)
+    select = None if cls.python_dynamics else reference.physics_selection()
+    sysid_replays = (select is not None and select.shape[0] == select.shape[1]
+                     and _layout(reference.model) == _layout(make(params.get_bounds()[1]).model))
+    run = _sysid_replay if sysid_replays else _plant_replay
     # intervals in units of the start values: with the Jacobian's columns in SI (a valve
     # area of 2e-7 m^2/V beside a friction of 1e2 N s/m) J'J's eigenvalues span 1e18 and
     # calculate_intervals calls the smaller directions unidentifiable
@@ -339,6 +354,13 @@ def _plant_replay(make: Callable[[np.ndarray], Plant], data: Sequence[Segment], 
     jac = minimize.jacobian_fd(residual, z[:, None], r[:, None], np.finfo(float).eps ** 0.5,
                                0, [(low / scale)[:, None], (high / scale)[:, None]])[0]
     return z * scale, np.asarray(jac, float) / scale, r, data[0].states.shape[1]
+
+
+def _layout(model: mujoco.MjModel) -> tuple[int, ...]:
+    """What ``mujoco.rollout`` needs equal across the candidate models it runs together
+    (a robot's payload, for one, is a body only when it has mass)."""
+    return (model.nq, model.nv, model.na, model.nu, model.nbody, model.njnt, model.ngeom,
+            model.nsite, model.nsensordata)
 
 
 def _unit_scale(params: Any) -> np.ndarray:

@@ -21,10 +21,10 @@ from plantlab.plants.trajectory import package_versions, write_json
 #: the rig's secret values, as multiples of the nominal ones (seeded); a nominal 0 (a
 #: damping) becomes a value in [0.2, 1] of its own units
 RIG_FACTORS = (0.8, 1.25)
-#: default measurement noise (std per declared state)
-NOISE = {"cartpole": 1e-3, "arm": 1e-3, "pneumatic": (1e-4, 1e-3, 100.0, 100.0)}
+#: default measurement noise (std per declared state; 1e-3 where not named)
+NOISE = {"pneumatic": (1e-4, 1e-3, 100.0, 100.0)}
 #: default runs: segments and seconds each
-RUNS = {"cartpole": (6, 2.0), "arm": (4, 1.0), "pneumatic": (4, 3.0)}
+RUNS = {"cartpole": (6, 2.0), "arm": (4, 1.0), "pneumatic": (4, 3.0), "helicopter": (4, 1.0)}
 
 
 def secret_rig(plant: str, parameters: Sequence[str], seed: int) -> dict[str, float]:
@@ -65,10 +65,10 @@ def identify(plant: str, out: Path, parameters: Sequence[str] | None = None,
     extra = sorted(set(truth) - set(names))
     if extra:
         raise IdentificationError(f"rig values for parameters not fitted: {', '.join(extra)}")
-    default_segments, default_duration = RUNS.get(plant, (4, 2.0))
+    default_segments, default_duration = RUNS.get(plant, (4, 0.5))
     segments = segments or default_segments
     duration = duration or default_duration
-    noise = NOISE.get(plant, 0.0) if noise is None else noise
+    noise = NOISE.get(plant, 1e-3) if noise is None else noise
     cls = plant_class(plant)
     rig_plant = cls(**truth)
     train = greybox.record(rig_plant, segments, duration, setup, noise=noise, seed=seed,
