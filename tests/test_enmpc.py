@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
+from plantlab.controllers import population
 from plantlab.controllers.base import ControllerError
 from plantlab.controllers.enmpc import ENMPC, PMNController, PrimbsRHC
 from plantlab.controllers.population import Budget, CMAESOptimiser, GeneticOptimiser
@@ -94,18 +93,22 @@ def test_evaluation_budget_below_the_first_batch_is_refused():
                          Budget(evaluations=40))
 
 
-def test_time_budget_is_kept_by_prediction():
+def test_time_budget_is_kept_by_prediction(monkeypatch):
     """No batch is started unless the elapsed time plus the last batch's duration fits:
-    with batches of at least 5 ms and 22 ms allowed, at most four batches run."""
+    with batches of exactly 5 ms (a simulated clock the cost advances, so machine load
+    cannot change the count) and 22 ms allowed, exactly four batches run."""
     ctrl = pendulum_enmpc(0.8, order=1)
+    clock = [0.0]
+    monkeypatch.setattr(population.time, "perf_counter", lambda: clock[0])
 
     def slow(th):
-        time.sleep(0.005)
+        clock[0] += 0.005
         return ctrl.horizon_cost(X0, th)
 
     for opt, first, size in ((GeneticOptimiser(), 50, 48), (CMAESOptimiser(), 128, 48)):
         res = opt.minimise(slow, np.zeros(3), ctrl.bounds, Budget(evaluations=10**6, ms=22.0))
-        assert res.evaluations <= first + 3 * size
+        assert res.evaluations == first + 3 * size
+        assert res.ms == pytest.approx(20.0)
 
 
 def test_cmaes_beats_ga_50x50_in_closed_loop_within_its_budget():
