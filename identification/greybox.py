@@ -24,6 +24,7 @@ parameters are still wrong close to the data the residual compares it with.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import io
 import logging
 from collections.abc import Callable, Sequence
@@ -253,7 +254,8 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
     select = None if cls.python_dynamics else reference.physics_selection()
     sysid_replays = (select is not None and select.shape[0] == select.shape[1]
                      and _layout(reference.model) == _layout(make(params.get_bounds()[1]).model))
-    run = _sysid_replay if sysid_replays else _plant_replay
+    run = (functools.partial(_sysid_replay, reference, np.linalg.inv(select)) if sysid_replays
+           else _plant_replay)
     # intervals in units of the start values: with the Jacobian's columns in SI (a valve
     # area of 2e-7 m^2/V beside a friction of 1e2 N s/m) J'J's eigenvalues span 1e18 and
     # calculate_intervals calls the smaller directions unidentifiable
@@ -278,20 +280,19 @@ def fit(plant: str, data: Sequence[Segment], parameters: Sequence[str] | None = 
                                                          for d, r in results.items()})
 
 
-def _sysid_replay(make: Callable[[np.ndarray], Plant], data: Sequence[Segment], params: Any,
+def _sysid_replay(reference: Plant, to_physics: np.ndarray,
+                  make: Callable[[np.ndarray], Plant], data: Sequence[Segment], params: Any,
                   max_iterations: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """The toolbox's own pipeline: ``(estimate, Jacobian, residual, channels)``."""
+    """The toolbox's own pipeline: ``(estimate, Jacobian, residual, channels)``.
+
+    ``reference`` is the plant at the start values and ``to_physics`` the inverse of its
+    :meth:`~plantlab.plants.base.Plant.physics_selection` (declared state -> ``[qpos,
+    qvel]``)."""
     from mujoco import sysid
 
     def build(p: Any, spec: mujoco.MjSpec | None = None) -> mujoco.MjModel:
         return make(p.as_vector()).model
 
-    reference = make(params.as_vector())
-    select = reference.physics_selection()
-    if select is None or select.shape[0] != select.shape[1]:
-        raise IdentificationError(f"{reference.name}: its declared state is not MuJoCo's "
-                                  "qpos and qvel")
-    to_physics = np.linalg.inv(select)
     model = reference.model
     joints = [model.joint(j).name for j in range(model.njnt)]
     observed = [f"{j}_qpos" for j in joints] + [f"{j}_qvel" for j in joints]
