@@ -115,8 +115,7 @@ _SAFEGUARD = 0.1
 
 @numba.njit(cache=True, error_model="numpy")
 def _criterion(x: np.ndarray, args: tuple, grad: np.ndarray) -> float:
-    w1, w2, slots, sizes, scalars, y_past, u_past, target = args
-    return value_and_grad(x, w1, w2, slots, sizes, scalars, y_past, u_past, target, grad)
+    return value_and_grad(x, *args, grad)
 
 
 @numba.njit(cache=True, error_model="numpy")
