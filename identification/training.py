@@ -86,8 +86,11 @@ def residuals(model: NNARXModel, phi_n: np.ndarray, target_n: np.ndarray) -> np.
 def criterion(model: NNARXModel, phi_n: np.ndarray, target_n: np.ndarray,
               weight_decay: float) -> float:
     """``PI = (e'e + weight_decay * theta'theta) / (2N)`` (module docstring)."""
-    e = residuals(model, phi_n, target_n)
-    theta = model.theta
+    return _penalised(residuals(model, phi_n, target_n), model.theta, weight_decay)
+
+
+def _penalised(e: np.ndarray, theta: np.ndarray, weight_decay: float) -> float:
+    """``(e'e + weight_decay * theta'theta) / (2 N)`` for ``N = e.size`` residuals."""
     return float((e @ e + weight_decay * theta @ theta) / (2 * e.size))
 
 
@@ -175,9 +178,7 @@ class PredictionProblem:
 
     def criterion(self, model: NNARXModel, weight_decay: float) -> float:
         """``PI = (e'e + weight_decay * theta'theta) / (2 N)``, ``N`` residuals."""
-        e = self.residuals(model)
-        theta = model.theta
-        return float((e @ e + weight_decay * theta @ theta) / (2 * e.size))
+        return _penalised(self.residuals(model), model.theta, weight_decay)
 
 
 def _check_weight_decay(weight_decay: float) -> None:
